@@ -1,0 +1,119 @@
+"""``harness`` command line: parse arguments, call one library function, report."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from harness.contract import InputError
+from harness.results import ResumeMismatch
+
+EXIT_INPUT = 2
+
+
+def _params(pairs: list[str]) -> dict:
+    out = {}
+    for p in pairs:
+        if "=" not in p:
+            raise InputError(f"--param {p!r}: expected KEY=VALUE (VALUE in JSON, e.g. accel=1.0)")
+        k, v = p.split("=", 1)
+        try:
+            out[k] = json.loads(v)
+        except json.JSONDecodeError:
+            out[k] = v
+        if isinstance(out[k], list):
+            out[k] = tuple(out[k])
+    return out
+
+
+def _protocol(args):
+    from harness.grasp.protocol import get_protocol
+
+    try:
+        return get_protocol(args.protocol, **_params(args.param))
+    except TypeError as e:
+        raise InputError(f"bad --param: {e}") from None
+
+
+def cmd_grasp_eval(args) -> int:
+    from harness.grasp.evaluate import evaluate_file
+
+    summary = evaluate_file(args.grasps, args.out, _protocol(args), hand=args.hand,
+                            workers=args.workers, stats=args.stats, progress=not args.quiet)
+    keys = ("n_grasps", "n_invalid", "n_unstable", "success_rate", "success_rate_by_sigma",
+            "diversity_rad", "penetration_mm_mean", "penetration_mm_mean_success")
+    print(json.dumps({k: summary[k] for k in keys}, indent=2))
+    print(f"wrote {args.out}/grasps.jsonl and {args.out}/summary.json", file=sys.stderr)
+    return 0
+
+
+def cmd_grasp_synth(args) -> int:
+    from harness.grasp.synth import synthesize
+    from harness.sim.objects import object_names
+
+    try:
+        objects = list(object_names(args.objects))
+    except ValueError as e:
+        raise InputError(str(e)) from None
+    report = synthesize(objects, args.n_per_object, args.out, hand=args.hand, protocol=_protocol(args),
+                        workers=args.workers, seed=args.seed, progress=not args.quiet)
+    print(json.dumps(report, indent=2))
+    return 0
+
+
+def cmd_objects(args) -> int:
+    from harness.sim.objects import builtin_objects, builtin_split
+
+    split = builtin_split()
+    for name, obj in builtin_objects().items():
+        which = "test" if name in split["test"] else "train"
+        kinds = "+".join(p.kind for p in obj.parts)
+        print(f"{name:14s} {which:5s} {kinds}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="harness", description=__doc__)
+    sub = p.add_subparsers(dest="cmd", required=True)
+
+    def protocol_args(sp):
+        sp.add_argument("--protocol", default="scenediffuser", help="scenediffuser (default) or dexgraspbench")
+        sp.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
+                        help="override one protocol parameter, e.g. --param accel=1.0 (repeatable)")
+        sp.add_argument("--workers", type=int, default=1, help="parallel worker processes")
+        sp.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    e = sub.add_parser("grasp-eval", help="score a grasp file under a push protocol")
+    e.add_argument("grasps", help=".npz with qpos (N, 9+J) and object (N,)")
+    e.add_argument("--out", required=True, help="results directory (reruns resume)")
+    e.add_argument("--hand", choices=["shadow", "panda-gripper"], default=None)
+    e.add_argument("--stats", default=None, help="joint mean/std JSON from grasp-synth, for the sigma levels")
+    protocol_args(e)
+    e.set_defaults(fn=cmd_grasp_eval)
+
+    s = sub.add_parser("grasp-synth", help="data engine: sample grasps that pass the push test")
+    s.add_argument("--objects", default="train", help="train, test, all, or comma-separated names")
+    s.add_argument("--n-per-object", type=int, default=200, help="candidates per object")
+    s.add_argument("--out", required=True, help="output .npz (stats go to OUT.stats.json)")
+    s.add_argument("--hand", choices=["shadow", "panda-gripper"], default="shadow")
+    s.add_argument("--seed", type=int, default=0)
+    protocol_args(s)
+    s.set_defaults(fn=cmd_grasp_synth)
+
+    o = sub.add_parser("objects", help="list the built-in objects and their split")
+    o.set_defaults(fn=cmd_objects)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.fn(args)
+    except (InputError, ResumeMismatch, ValueError) as e:
+        print(f"harness {args.cmd}: error: {e}", file=sys.stderr)
+        return EXIT_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,107 @@
+"""The public contract between the harness, its users and ``policies``.
+
+Grasp file (``.npz``)
+    ``qpos``    (N, 9 + J) float: the hand root pose in the object frame as
+                translation (3, metres) and rot6d (6, the first two columns of R),
+                then the J joint angles in the hand's ``joint_names`` order.
+    ``object``  (N,) str: a built-in object name or a path to an OBJ/STL/PLY mesh.
+    ``hand``    optional str: ``shadow`` (J = 24) or ``panda-gripper`` (J = 2).
+    ``object_scale`` optional (N,) or scalar float: scale applied to mesh objects.
+
+Results directory
+    ``grasps.jsonl``  one row per grasp, keyed by ``index``; rows are appended as
+                      they finish and rewritten in index order when a run completes.
+    ``summary.json``  derived only from the rows.
+    ``run.json``      what produced the rows (input hash, hand, protocol); a rerun
+                      into the same directory resumes only when it matches.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from harness.sim.hands import HandSpec, get_hand
+from harness.sim.transforms import rot6d_error
+
+ROT6D_TOL = 1e-3
+LIMIT_TOL = 1e-6
+
+
+class InputError(Exception):
+    """An input that cannot be used at all (the CLI exits with code 2)."""
+
+
+@dataclass
+class GraspFile:
+    qpos: list[np.ndarray]
+    objects: list[str]
+    scales: list[float]
+    hand: str | None
+
+
+def load_grasp_file(path: str | Path) -> GraspFile:
+    path = Path(path)
+    try:
+        z = np.load(path, allow_pickle=False)
+        files = set(z.files)
+    except Exception as e:  # noqa: BLE001 - any unreadable file is the same user error
+        raise InputError(f"cannot read grasp file {str(path)!r}: {e}") from None
+    with z:
+        for key in ("qpos", "object"):
+            if key not in files:
+                raise InputError(f"grasp file {str(path)!r} has no {key!r} array (keys: {sorted(files)})")
+        qpos, objects = z["qpos"], z["object"]
+        if qpos.ndim != 2:
+            raise InputError(f"grasp file {str(path)!r}: qpos must be 2-D (N, D), got shape {qpos.shape}")
+        if not np.issubdtype(qpos.dtype, np.number):
+            raise InputError(f"grasp file {str(path)!r}: qpos must be numeric, got {qpos.dtype}")
+        objects = np.atleast_1d(objects)
+        if objects.shape != (len(qpos),):
+            raise InputError(
+                f"grasp file {str(path)!r}: object has shape {objects.shape}, expected ({len(qpos)},)"
+            )
+        hand = str(z["hand"]) if "hand" in files else None
+        scales = np.broadcast_to(z["object_scale"], (len(qpos),)) if "object_scale" in files else np.ones(len(qpos))
+    return GraspFile(
+        qpos=[np.asarray(r, float) for r in qpos], objects=[str(o) for o in objects],
+        scales=[float(s) for s in scales], hand=hand,
+    )
+
+
+@lru_cache(maxsize=None)
+def joint_limits(hand_name: str) -> np.ndarray:
+    hand = get_hand(hand_name)
+    m = hand.build().compile()
+    return np.array([m.joint(n).range for n in hand.joint_names])
+
+
+def validate_grasp(hand: HandSpec, q: np.ndarray) -> str | None:
+    """Return why ``q`` is not a valid grasp vector for ``hand``, or None."""
+    if q.shape != (hand.dim,):
+        return f"qpos has width {q.shape[0]}, expected {hand.dim} for hand {hand.name} (3 + 6 + {hand.n_joints})"
+    if not np.isfinite(q).all():
+        bad = np.flatnonzero(~np.isfinite(q))
+        return f"qpos has non-finite values (NaN or inf) at columns {bad.tolist()}"
+    err = rot6d_error(q[3:9])
+    if err > ROT6D_TOL:
+        return f"rot6d is not orthonormal (error {err:.3g} > {ROT6D_TOL}): columns 3:9 must be two orthonormal vectors"
+    lim = joint_limits(hand.name)
+    joints = q[9:]
+    out = np.flatnonzero((joints < lim[:, 0] - LIMIT_TOL) | (joints > lim[:, 1] + LIMIT_TOL))
+    if len(out):
+        k = int(out[0])
+        return (f"joint {hand.joint_names[k]} = {joints[k]:.6g} is outside its limits "
+                f"[{lim[k, 0]:.6g}, {lim[k, 1]:.6g}]" + (f" (and {len(out) - 1} more)" if len(out) > 1 else ""))
+    return None
+
+
+def sigma_level(joints: np.ndarray, mean: np.ndarray, std: np.ndarray) -> float:
+    """max_j |q_j - mu_j| / sigma_j: the grasp lies within k sigma iff this is <= k."""
+    dev = np.abs(joints - mean)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = np.where(std > 0, dev / np.where(std > 0, std, 1), np.where(dev > 1e-9, np.inf, 0.0))
+    return float(z.max())

@@ -1,0 +1,96 @@
+"""One grasp under one push protocol: the physics of the benchmark.
+
+    reset -> set grasp (mocap root, joint qpos, PD targets = q + squeeze)
+          -> measure penetration at the grasp pose
+          -> settle -> for each direction d: [reset to settled state]
+                                             apply F = m * accel * d at the object's COM
+                                             track displacement and rotation
+
+A row is ``unstable`` when MuJoCo reports bad qacc/qpos/qvel, the state turns
+non-finite, or a speed exceeds ``protocol.max_speed``; it is never a success.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from harness.grasp.protocol import PushProtocol
+from harness.sim.scene import GraspScene
+from harness.sim.transforms import rotation_angle
+
+_AXES = {"x": 0, "y": 1, "z": 2}
+_BAD = [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
+                         mujoco.mjtWarning.mjWARN_BADQVEL)]
+
+
+class Unstable(Exception):
+    pass
+
+
+def direction_vector(d: str) -> np.ndarray:
+    v = np.zeros(3)
+    v[_AXES[d[1]]] = 1.0 if d[0] == "+" else -1.0
+    return v
+
+
+def _check(scene: GraspScene, data: mujoco.MjData, protocol: PushProtocol) -> None:
+    for w in _BAD:
+        if data.warning[w].number:
+            raise Unstable(f"MuJoCo warning {mujoco.mjtWarning(w).name} at t={data.time:.3f}s")
+    if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
+        raise Unstable(f"non-finite state at t={data.time:.3f}s")
+    speed = float(np.abs(data.qvel).max(initial=0.0))
+    if speed > protocol.max_speed:
+        raise Unstable(f"speed {speed:.1f} exceeds max_speed {protocol.max_speed} at t={data.time:.3f}s")
+
+
+def _run(scene: GraspScene, data: mujoco.MjData, n: int, protocol: PushProtocol) -> tuple[float, float]:
+    """Step n times; return the max displacement (m) and rotation (deg) from the start."""
+    m = scene.model
+    p0, R0 = scene.object_pose(data)
+    max_d = max_r = 0.0
+    done = 0
+    while done < n:
+        k = min(protocol.check_every, n - done)
+        mujoco.mj_step(m, data, k)
+        done += k
+        _check(scene, data, protocol)
+        p, R = scene.object_pose(data)
+        max_d = max(max_d, float(np.linalg.norm(p - p0)))
+        max_r = max(max_r, np.degrees(rotation_angle(R0.T @ R)))
+    return max_d, max_r
+
+
+def push_test(scene: GraspScene, data: mujoco.MjData, grasp: np.ndarray, protocol: PushProtocol) -> dict:
+    """Run the protocol on one (validated) grasp vector. Returns the row's measured fields."""
+    m = scene.model
+    m.opt.timestep = protocol.timestep
+    m.opt.gravity[:] = protocol.gravity
+    scene.set_grasp(data, grasp, protocol.squeeze, protocol.squeeze_slide)
+    row: dict = {"penetration_mm": round(scene.penetration_mm(data), 4)}
+    disp, rot = {}, {}
+    try:
+        settle_d, settle_r = _run(scene, data, protocol.settle_steps, protocol)
+        row["settle_mm"] = round(settle_d * 1000, 4)
+        settled = np.empty(mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS))
+        mujoco.mj_getState(m, data, settled, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        force = scene.object_mass * protocol.accel
+        for d in protocol.directions:
+            if protocol.reset_between:
+                mujoco.mj_setState(m, data, settled, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+                mujoco.mj_forward(m, data)
+            data.xfrc_applied[scene.object_body, :3] = force * direction_vector(d)
+            dd, rr = _run(scene, data, protocol.push_steps, protocol)
+            data.xfrc_applied[scene.object_body, :3] = 0.0
+            disp[d], rot[d] = round(dd * 1000, 4), round(rr, 4)
+    except Unstable as e:
+        row.update(status="unstable", displacement_mm=disp, rotation_deg=rot, error=str(e))
+        return row
+    limit_mm = protocol.max_displacement_m * 1000
+    ok = settle_d * 1000 < limit_mm and all(v < limit_mm for v in disp.values())
+    if protocol.max_rotation_deg is not None:
+        ok = ok and settle_r < protocol.max_rotation_deg
+        ok = ok and all(v < protocol.max_rotation_deg for v in rot.values())
+    row.update(status="success" if ok else "fail", displacement_mm=disp, rotation_deg=rot, error=None)
+    return row

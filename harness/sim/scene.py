@@ -1,0 +1,191 @@
+"""A hand and an object composed into one MuJoCo model, with named indices.
+
+The object sits at the world origin with identity orientation, so at t = 0 the
+world frame *is* the object frame in which grasps are written. The hand root is a
+mocap body: it is held exactly where the grasp puts it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+import trimesh
+
+from harness.sim.hands import MOUNT, HandSpec
+from harness.sim.objects import ObjectAsset
+from harness.sim.transforms import inv_T, make_T, matrix_to_quat, quat_to_matrix, rot6d_to_matrix
+
+OBJECT_BODY = "object"
+N_HAND_POINTS = 3200
+
+
+def add_object(spec: mujoco.MjSpec, obj: ObjectAsset, friction: float = 1.0) -> None:
+    body = spec.worldbody.add_body(name=OBJECT_BODY)
+    body.add_freejoint(name="object_root")
+    for i, part in enumerate(obj.parts):
+        kw = dict(name=f"object_part{i}", pos=list(part.pos), quat=list(part.quat),
+                  density=obj.density, contype=1, conaffinity=1, condim=4,
+                  friction=[friction, 0.005, 0.0001], rgba=[0.85, 0.55, 0.25, 1])
+        if part.kind == "mesh":
+            mesh = spec.add_mesh(name=f"object_mesh{i}")
+            mesh.uservert = np.asarray(part.vertices, float).ravel().tolist()
+            body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh.name, **kw)
+        else:
+            gtype = getattr(mujoco.mjtGeom, f"mjGEOM_{part.kind.upper()}")
+            size = list(part.size) + [0.0] * (3 - len(part.size))
+            body.add_geom(type=gtype, size=size, **kw)
+
+
+@dataclass
+class GraspScene:
+    """A compiled hand+object model and the indices the grasp test needs."""
+
+    hand: HandSpec
+    obj: ObjectAsset
+    model: mujoco.MjModel
+    joint_qpos: np.ndarray  # qpos address of each hand joint, in grasp order
+    joint_dof: np.ndarray
+    joint_range: np.ndarray  # (J, 2)
+    joint_is_slide: np.ndarray
+    act_joint: np.ndarray  # for each actuator: index into the grasp joints
+    ctrl_range: np.ndarray
+    mocap: int
+    object_body: int
+    object_qpos: int
+    object_dof: int
+    T_mount_root: np.ndarray  # the grasp root in the mount frame
+    hand_geoms: np.ndarray
+    hand_points_local: list[np.ndarray]
+
+    @property
+    def object_mass(self) -> float:
+        return float(self.model.body_mass[self.object_body])
+
+    def mocap_pose(self, grasp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Mount pose that puts the root at the grasp's (t, rot6d) in the object frame."""
+        T_obj_root = make_T(rot6d_to_matrix(grasp[3:9]), grasp[:3])
+        T = T_obj_root @ inv_T(self.T_mount_root)
+        return T[:3, 3].copy(), matrix_to_quat(T[:3, :3])
+
+    def set_grasp(self, data: mujoco.MjData, grasp: np.ndarray, squeeze: float = 0.0,
+                  squeeze_slide: float = 0.0) -> None:
+        """Reset ``data`` to the grasp: object at the origin, hand at the pose, PD targets set."""
+        m = self.model
+        mujoco.mj_resetData(m, data)
+        data.mocap_pos[self.mocap], data.mocap_quat[self.mocap] = self.mocap_pose(grasp)
+        q = np.asarray(grasp[9:], float)
+        data.qpos[self.joint_qpos] = q
+        data.qpos[self.object_qpos:self.object_qpos + 7] = [0, 0, 0, 1, 0, 0, 0]
+        close = np.asarray(self.hand.close_direction)[self.act_joint]
+        amount = np.where(self.joint_is_slide, squeeze_slide, squeeze)[self.act_joint]
+        ctrl = q[self.act_joint] + amount * close
+        data.ctrl[:] = np.clip(ctrl, self.ctrl_range[:, 0], self.ctrl_range[:, 1])
+        mujoco.mj_forward(m, data)
+
+    def object_pose(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        b = self.object_body
+        return data.xpos[b].copy(), data.xmat[b].reshape(3, 3).copy()
+
+    def hand_points(self, data: mujoco.MjData) -> np.ndarray:
+        """Hand collision-surface points in the world frame at the current kinematics."""
+        out = []
+        for g, pts in zip(self.hand_geoms, self.hand_points_local):
+            out.append(pts @ data.geom_xmat[g].reshape(3, 3).T + data.geom_xpos[g])
+        return np.concatenate(out)
+
+    def penetration_mm(self, data: mujoco.MjData) -> float:
+        """Max depth of the hand surface inside the object (object frame = world at reset)."""
+        pos, R = self.object_pose(data)
+        p = (self.hand_points(data) - pos) @ R
+        return float(max(0.0, self.obj.depth(p).max()) * 1000.0)
+
+
+def _geom_trimesh(m: mujoco.MjModel, g: int) -> trimesh.Trimesh | None:
+    t, s = int(m.geom_type[g]), m.geom_size[g]
+    G = mujoco.mjtGeom
+    if t == int(G.mjGEOM_BOX):
+        return trimesh.creation.box(extents=2 * s)
+    if t == int(G.mjGEOM_SPHERE):
+        return trimesh.creation.icosphere(subdivisions=2, radius=s[0])
+    if t == int(G.mjGEOM_CAPSULE):
+        return trimesh.creation.capsule(height=2 * s[1], radius=s[0], count=[12, 12])
+    if t == int(G.mjGEOM_CYLINDER):
+        return trimesh.creation.cylinder(radius=s[0], height=2 * s[1], sections=24)
+    if t == int(G.mjGEOM_MESH):
+        mid = m.geom_dataid[g]
+        va, vn = m.mesh_vertadr[mid], m.mesh_vertnum[mid]
+        fa, fn = m.mesh_faceadr[mid], m.mesh_facenum[mid]
+        return trimesh.Trimesh(m.mesh_vert[va:va + vn], m.mesh_face[fa:fa + fn], process=False)
+    return None
+
+
+def _hand_bodies(m: mujoco.MjModel, mount: int) -> set[int]:
+    out = {mount}
+    for b in range(m.nbody):
+        p = b
+        while p > 0 and p not in out:
+            p = m.body_parentid[p]
+        if p in out:
+            out.add(b)
+    return out
+
+
+def build_scene(hand: HandSpec, obj: ObjectAsset, n_hand_points: int = N_HAND_POINTS) -> GraspScene:
+    spec = hand.build()
+    add_object(spec, obj)
+    spec.option.gravity = [0.0, 0.0, 0.0]
+    m = spec.compile()
+    jids = [m.joint(n).id for n in hand.joint_names]
+    mocap_body = m.body(MOUNT).id
+    act_joint = []
+    for a in range(m.nu):
+        j = int(m.actuator_trnid[a, 0])
+        if int(m.actuator_trntype[a]) != int(mujoco.mjtTrn.mjTRN_JOINT) or j not in jids:
+            raise ValueError(f"{hand.name}: actuator {m.actuator(a).name} does not drive a hand joint")
+        act_joint.append(jids.index(j))
+    ob = m.body(OBJECT_BODY).id
+    jnt = m.body_jntadr[ob]
+
+    d = mujoco.MjData(m)
+    d.mocap_pos[:] = 0
+    d.mocap_quat[:] = [1, 0, 0, 0]
+    mujoco.mj_kinematics(m, d)
+    rb = m.body(hand.root_body).id
+    T_mount_root = make_T(d.xmat[rb].reshape(3, 3), d.xpos[rb])
+
+    hb = _hand_bodies(m, mocap_body)
+    geoms, meshes = [], []
+    for g in range(m.ngeom):
+        if m.geom_bodyid[g] in hb and (m.geom_contype[g] or m.geom_conaffinity[g]):
+            tm = _geom_trimesh(m, g)
+            if tm is not None:
+                geoms.append(g)
+                meshes.append(tm)
+    areas = np.array([tm.area for tm in meshes])
+    counts = np.maximum(1, np.round(n_hand_points * areas / areas.sum()).astype(int))
+    rng = np.random.default_rng(0)
+    pts = [np.asarray(trimesh.sample.sample_surface(tm, int(c), seed=rng)[0]) for tm, c in zip(meshes, counts)]
+    return GraspScene(
+        hand=hand, obj=obj, model=m,
+        joint_qpos=m.jnt_qposadr[jids].copy(), joint_dof=m.jnt_dofadr[jids].copy(),
+        joint_range=m.jnt_range[jids].copy(),
+        joint_is_slide=m.jnt_type[jids] == int(mujoco.mjtJoint.mjJNT_SLIDE), act_joint=np.array(act_joint),
+        ctrl_range=m.actuator_ctrlrange.copy(), mocap=int(m.body_mocapid[mocap_body]),
+        object_body=ob, object_qpos=int(m.jnt_qposadr[jnt]), object_dof=int(m.jnt_dofadr[jnt]),
+        T_mount_root=T_mount_root, hand_geoms=np.array(geoms), hand_points_local=pts,
+    )
+
+
+def root_to_palm(scene: GraspScene, joints: np.ndarray) -> np.ndarray:
+    """T_root_palm at the given joint angles (forward kinematics with the root at identity)."""
+    m = scene.model
+    d = mujoco.MjData(m)
+    grasp = np.concatenate([np.zeros(3), [1, 0, 0, 0, 1, 0], joints])
+    scene.set_grasp(d, grasp)
+    pb = m.body(scene.hand.palm_body).id
+    return make_T(d.xmat[pb].reshape(3, 3), d.xpos[pb])
+
+
+__all__ = ["GraspScene", "build_scene", "root_to_palm", "quat_to_matrix"]

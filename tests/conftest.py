@@ -1,0 +1,28 @@
+import os
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("MUJOCO_GL", "osmesa")
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _cache(tmp_path_factory):
+    os.environ["HARNESS_CACHE"] = str(tmp_path_factory.mktemp("cache"))
+
+
+@pytest.fixture(scope="session")
+def known_good(tmp_path_factory):
+    """Shadow Hand grasps made by the data engine on two training objects."""
+    from harness.grasp.synth import synthesize
+
+    out = tmp_path_factory.mktemp("synth") / "good.npz"
+    report = synthesize(["box_00", "union_03"], 8, out, progress=False)
+    assert report["n_grasps"] >= 3, report
+    return out
+
+
+def write_grasps(path, qpos, objects, hand=None):
+    kw = {"hand": np.asarray(hand)} if hand else {}
+    np.savez(path, qpos=np.asarray(qpos, float), object=np.asarray(objects, dtype=str), **kw)
+    return path

@@ -1,0 +1,166 @@
+import json
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from conftest import write_grasps
+from harness.cli import main
+from harness.contract import load_grasp_file
+from harness.grasp.evaluate import evaluate_file, scene_for
+from harness.grasp.protocol import get_protocol
+from harness.grasp.push_test import push_test
+from harness.grasp.synth import GraspSynth
+from harness.sim.hands import get_hand
+from harness.sim.transforms import matrix_to_rot6d, rot6d_to_matrix
+
+P = get_protocol("scenediffuser")
+
+
+def rows(d):
+    return [json.loads(line) for line in (d / "grasps.jsonl").read_text().splitlines()]
+
+
+def test_known_good_grasps_succeed_again(known_good, tmp_path):
+    s = evaluate_file(known_good, tmp_path / "ev", P, progress=False,
+                      stats=known_good.with_name("good.stats.json"))
+    assert s["n_grasps"] >= 3 and s["success_rate"] == 1.0
+    assert s["success_rate_by_sigma"]["3"] <= s["success_rate_by_sigma"]["all"] == 1.0
+    assert s["penetration_mm_mean_success"] < 3.0
+    assert set(s["per_object"]) <= {"box_00", "union_03"}
+
+
+def test_grasps_moved_10cm_away_fail(known_good, tmp_path):
+    gf = load_grasp_file(known_good)
+    q = np.array(gf.qpos)
+    away = q[:, :3] / np.linalg.norm(q[:, :3], axis=1, keepdims=True)
+    q[:, :3] += 0.10 * away
+    f = write_grasps(tmp_path / "away.npz", q, gf.objects, "shadow")
+    s = evaluate_file(f, tmp_path / "ev", P, progress=False)
+    assert s["success_rate"] == 0.0
+    assert all(r["status"] == "fail" for r in rows(tmp_path / "ev"))
+
+
+def test_palm_pushed_into_object_reports_penetration(known_good, tmp_path):
+    gf = load_grasp_file(known_good)
+    q = np.array(gf.qpos[0])
+    hand = get_hand("shadow")
+    scene, data = scene_for("shadow", gf.objects[0])
+    scene.set_grasp(data, q)
+    palm = scene.model.body(hand.palm_body).id
+    palm_point = data.xpos[palm] + data.xmat[palm].reshape(3, 3) @ np.array(hand.palm_point)
+    q[:3] -= palm_point  # the palm's grasp point now sits at the object's centre
+    f = write_grasps(tmp_path / "deep.npz", [q], [gf.objects[0]], "shadow")
+    s = evaluate_file(f, tmp_path / "ev", P, progress=False)
+    assert s["penetration_mm_mean"] > 10.0
+
+
+def _pinch(offset=0.0):
+    hand = get_hand("panda-gripper")
+    scene, data = scene_for("panda-gripper", "box_00")
+    R = np.diag([1.0, -1.0, -1.0])  # approach from above, fingers along world y
+    g = np.concatenate([-R @ np.array(hand.palm_point), matrix_to_rot6d(R), hand.open_pose])
+    g[9:] = GraspSynth(scene, P).close(g)
+    g[2] += offset
+    return g
+
+
+def test_gripper_pinch_holds_and_fails_off_the_box(tmp_path):
+    good, off = _pinch(), _pinch(0.10)
+    assert 0.005 < good[9] < 0.04  # the fingers stopped on the box
+    f = write_grasps(tmp_path / "g.npz", [good, off], ["box_00", "box_00"], "panda-gripper")
+    evaluate_file(f, tmp_path / "ev", P, progress=False)
+    assert [r["status"] for r in rows(tmp_path / "ev")] == ["success", "fail"]
+
+
+def test_two_runs_give_identical_rows(known_good, tmp_path):
+    evaluate_file(known_good, tmp_path / "a", P, progress=False)
+    evaluate_file(known_good, tmp_path / "b", P, progress=False, workers=2)
+    assert (tmp_path / "a" / "grasps.jsonl").read_bytes() == (tmp_path / "b" / "grasps.jsonl").read_bytes()
+
+
+def test_killed_run_resumes_to_the_same_summary(known_good, tmp_path):
+    gf = load_grasp_file(known_good)
+    n = 14
+    q = [gf.qpos[i % len(gf.qpos)] for i in range(n)]
+    f = write_grasps(tmp_path / "many.npz", q, [gf.objects[i % len(gf.qpos)] for i in range(n)], "shadow")
+    full = evaluate_file(f, tmp_path / "full", P, progress=False)
+    out = tmp_path / "killed"
+    proc = subprocess.Popen([sys.executable, "-m", "harness.cli", "grasp-eval", str(f), "--out", str(out), "--quiet"])
+    deadline = time.time() + 60
+    while time.time() < deadline:
+        p = out / "grasps.jsonl"
+        if p.exists() and p.read_text().count("\n") >= 3:
+            break
+        time.sleep(0.02)
+    proc.kill()
+    proc.wait()
+    partial = (out / "grasps.jsonl").read_text().count("\n")
+    assert 3 <= partial < n, "the run was not killed mid-way"
+    resumed = evaluate_file(f, out, P, progress=False)
+    assert resumed == json.loads(json.dumps(full)) | {"input": str(f)}
+    assert len(rows(out)) == n and [r["index"] for r in rows(out)] == list(range(n))
+
+
+def test_resume_refuses_a_different_input(known_good, tmp_path):
+    evaluate_file(known_good, tmp_path / "ev", P, progress=False)
+    other = get_protocol("scenediffuser", accel=1.0)
+    assert main([ "grasp-eval", str(known_good), "--out", str(tmp_path / "ev"), "--param", "accel=1.0", "--quiet"]) == 2
+    with pytest.raises(Exception, match="different run"):
+        evaluate_file(known_good, tmp_path / "ev", other, progress=False)
+
+
+def test_bad_rows_are_invalid_and_the_batch_goes_on(known_good, tmp_path, capsys):
+    gf = load_grasp_file(known_good)
+    good = np.array(gf.qpos[0])
+    obj = gf.objects[0]
+    nan = good.copy(); nan[4] = np.nan
+    inf = good.copy(); inf[12] = np.inf
+    skew = good.copy(); skew[3:9] = [1, 0, 0, 0.3, 1, 0]
+    limit = good.copy(); limit[9 + 3] = 2.5  # FFJ2 range is [0, 1.571]
+    batch = [good, nan, inf, skew, limit, good]
+    objects = [obj] * 5 + ["no_such_object"]
+    f = write_grasps(tmp_path / "bad.npz", batch, objects, "shadow")
+    s = evaluate_file(f, tmp_path / "ev", P, progress=False)
+    r = rows(tmp_path / "ev")
+    assert [x["status"] for x in r] == ["success"] + ["invalid"] * 5
+    assert s["n_invalid"] == 5
+    err = capsys.readouterr().err
+    for i, words in [(1, "non-finite"), (2, "non-finite"), (3, "rot6d"), (4, "robot0:FFJ2"), (5, "unknown object")]:
+        assert words in r[i]["error"]
+        assert f"row {i}: " in err
+    wide = write_grasps(tmp_path / "wide.npz", [np.zeros(30)], [obj], "shadow")
+    evaluate_file(wide, tmp_path / "ev2", P, progress=False)
+    assert "width 30, expected 33" in rows(tmp_path / "ev2")[0]["error"]
+
+
+def test_unreadable_file_exits_2(tmp_path, capsys):
+    junk = tmp_path / "junk.npz"
+    junk.write_bytes(b"not a zip")
+    assert main(["grasp-eval", str(junk), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    assert "cannot read grasp file" in capsys.readouterr().err
+    np.savez(tmp_path / "nokey.npz", q=np.zeros((1, 33)))
+    assert main(["grasp-eval", str(tmp_path / "nokey.npz"), "--out", str(tmp_path / "o2"), "--quiet"]) == 2
+
+
+def test_blow_up_is_unstable_never_success(known_good):
+    gf = load_grasp_file(known_good)
+    scene, data = scene_for("shadow", gf.objects[0])
+    row = push_test(scene, data, gf.qpos[0], get_protocol("scenediffuser", max_speed=1e-9))
+    assert row["status"] == "unstable" and "max_speed" in row["error"]
+
+
+def test_dexgraspbench_preset_measures_rotation(known_good):
+    gf = load_grasp_file(known_good)
+    scene, data = scene_for("shadow", gf.objects[0])
+    row = push_test(scene, data, gf.qpos[0], get_protocol("dexgraspbench"))
+    assert row["status"] in ("success", "fail") and set(row["rotation_deg"]) == {"+x", "-x", "+y", "-y", "+z", "-z"}
+
+
+def test_rot6d_round_trip():
+    rng = np.random.default_rng(0)
+    Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    Q *= np.sign(np.linalg.det(Q))
+    assert np.allclose(rot6d_to_matrix(matrix_to_rot6d(Q)), Q)

@@ -1,0 +1,46 @@
+import numpy as np
+import trimesh
+
+from conftest import write_grasps
+from harness.grasp.evaluate import evaluate_file
+from harness.grasp.protocol import get_protocol
+from harness.sim.objects import builtin_objects, builtin_split, load_mesh_object
+
+
+def test_builtin_set_is_seeded_and_split_48_10():
+    objs, split = builtin_objects(), builtin_split()
+    assert len(objs) == 58 and len(split["train"]) == 48 and len(split["test"]) == 10
+    assert not set(split["train"]) & set(split["test"])
+    fams = {n.rsplit("_", 1)[0] for n in objs}
+    assert {"box", "sphere", "cylinder", "capsule", "convex", "union"} == fams
+
+
+def test_point_cloud_lies_on_the_surface_with_normals():
+    for name in ("box_00", "union_03", "convex_02", "sphere_01"):
+        obj = builtin_objects()[name]
+        pts, nrm = obj.point_cloud(2048, seed=0)
+        assert pts.shape == nrm.shape == (2048, 3)
+        assert np.abs(obj.depth(pts)).max() < 1e-3  # on the boundary of the union
+        assert np.allclose(np.linalg.norm(nrm, axis=1), 1.0, atol=1e-6)
+        inside = obj.depth(pts - 2e-3 * nrm)
+        assert (inside > 0).mean() > 0.95  # normals point outward
+        p2, _ = obj.point_cloud(2048, seed=0)
+        assert np.array_equal(pts, p2)
+
+
+def test_user_mesh_is_decomposed_cached_and_evaluated(tmp_path):
+    mesh = trimesh.creation.annulus(r_min=0.015, r_max=0.035, height=0.03, sections=24)
+    path = tmp_path / "ring.stl"
+    mesh.export(path)
+    obj = load_mesh_object(path, scale=1.0)
+    assert len(obj.parts) >= 3  # a ring is not convex
+    assert obj.depth(np.array([[0.0, 0.0, 0.0]]))[0] < 0  # the hole is empty
+    assert obj.depth(np.array([[0.025, 0.0, 0.0]]))[0] > 0.005
+    again = load_mesh_object(path, scale=1.0)
+    assert [len(p.vertices) for p in again.parts] == [len(p.vertices) for p in obj.parts]
+    q = np.zeros(33)
+    q[:3] = [0.0, 0.0, 0.3]
+    q[3:9] = [1, 0, 0, 0, 1, 0]
+    f = write_grasps(tmp_path / "ring.npz", [q], [str(path)], "shadow")
+    s = evaluate_file(f, tmp_path / "ev", get_protocol("scenediffuser"), progress=False)
+    assert s["n_invalid"] == 0 and s["success_rate"] == 0.0  # a hand 30 cm away holds nothing
