@@ -88,13 +88,15 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("grasps", help=".npz with qpos (N, 9+J) and object (N,)")
     e.add_argument("--out", required=True, help="results directory (reruns resume)")
     e.add_argument("--hand", choices=["shadow", "panda-gripper"], default=None)
-    e.add_argument("--stats", default=None, help="joint mean/std JSON from grasp-synth, for the sigma levels")
+    e.add_argument("--stats", default="default",
+                   help="joint mean/std JSON from grasp-synth for the sigma levels; default: the shipped "
+                        "training stats of the hand; 'none' turns the sigma levels off")
     protocol_args(e)
     e.set_defaults(fn=cmd_grasp_eval)
 
     s = sub.add_parser("grasp-synth", help="data engine: sample grasps that pass the push test")
     s.add_argument("--objects", default="train", help="train, test, all, or comma-separated names")
-    s.add_argument("--n-per-object", type=int, default=200, help="candidates per object")
+    s.add_argument("--n-per-object", type=int, default=100, help="candidates per object")
     s.add_argument("--out", required=True, help="output .npz (stats go to OUT.stats.json)")
     s.add_argument("--hand", choices=["shadow", "panda-gripper"], default="shadow")
     s.add_argument("--seed", type=int, default=0)

@@ -48,8 +48,15 @@ def _task(args) -> dict:
     return row
 
 
+DEFAULT_STATS = Path(__file__).resolve().parent.parent / "data"
+
+
 def load_stats(path: str | Path | None, hand_name: str) -> dict | None:
-    if path is None:
+    """Joint mean/std for the sigma levels. ``"default"``: the shipped training stats."""
+    if path == "default":
+        shipped = DEFAULT_STATS / f"{hand_name.replace('-', '_')}_train.stats.json"
+        path = shipped if shipped.exists() else None
+    if path is None or str(path) == "none":
         return None
     import json
 
@@ -74,7 +81,7 @@ def evaluate_file(
     protocol: PushProtocol,
     hand: str | None = None,
     workers: int = 1,
-    stats: str | Path | None = None,
+    stats: str | Path | None = "default",
     progress: bool = True,
 ) -> dict:
     """Evaluate every row of a grasp file into ``out``; return the summary."""
@@ -86,7 +93,7 @@ def evaluate_file(
     spec = get_hand(hand_name)
     st = load_stats(stats, hand_name)
     meta = {"input_sha256": _file_sha(grasps), "hand": hand_name, "protocol": protocol.to_dict(),
-            "stats": st["path"] if st else None}
+            "stats": Path(st["path"]).name if st else None}
     store = ResultStore(out, "grasps.jsonl", meta)
     todo = []
     proto = protocol.to_dict()
