@@ -164,3 +164,14 @@ def test_rot6d_round_trip():
     Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
     Q *= np.sign(np.linalg.det(Q))
     assert np.allclose(rot6d_to_matrix(matrix_to_rot6d(Q)), Q)
+
+
+def test_data_engine_resumes_without_redoing_objects(known_good):
+    from harness.grasp.synth import synthesize
+
+    before = known_good.read_bytes()
+    report = synthesize(["box_00", "union_03"], 8, known_good, progress=False)
+    assert known_good.read_bytes() == before
+    assert report["seconds_this_run"] < 1.0  # both objects were already done
+    stats = json.loads(known_good.with_name("good.stats.json").read_text())
+    assert stats["n"] == report["n_grasps"] and len(stats["std"]) == 24
