@@ -4,7 +4,7 @@ The physics limit is a bare ``mj_step`` loop on the same compiled models, from t
 same grasp states, for the same number of steps as the protocol; the evaluator's
 grasps/s with 1 and 2 workers is reported as a ratio of it (per core).
 
-    python scripts/bench_grasp_eval.py [--grasps FILE] [--n 60]
+    python scripts/bench_grasp_eval.py [--grasps FILE] [--n 200]
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ def physics_limit(gf, protocol) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--grasps", type=Path, default=None, help="grasp file (default: made by the data engine)")
-    ap.add_argument("--n", type=int, default=60, help="rows to time")
+    ap.add_argument("--n", type=int, default=200, help="rows to time")
     ap.add_argument("--protocol", default="scenediffuser")
     args = ap.parse_args()
     protocol = get_protocol(args.protocol)

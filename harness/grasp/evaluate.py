@@ -21,7 +21,7 @@ from harness.grasp.protocol import PushProtocol
 from harness.grasp.push_test import push_test
 from harness.results import ResultStore, write_json
 from harness.sim.hands import get_hand
-from harness.sim.objects import is_mesh_ref, resolve_object
+from harness.sim.objects import resolve_object
 from harness.sim.scene import GraspScene, build_scene
 
 _SCENES: dict[tuple, tuple[GraspScene, mujoco.MjData]] = {}
@@ -69,6 +69,17 @@ def load_stats(path: str | Path | None, hand_name: str) -> dict | None:
     if mean.shape != (n,) or std.shape != (n,):
         raise InputError(f"stats file {str(path)!r} has {mean.shape[0]} joints, hand {hand_name} has {n}")
     return {"mean": mean, "std": std, "path": str(path)}
+
+
+def worker_pool(workers: int):
+    """A process pool forked from a clean server that has the harness imported.
+
+    ``forkserver`` starts workers quickly (no re-import per worker) without forking
+    the caller, which may hold threads (torch, TorchRL).
+    """
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload(["harness.grasp.evaluate", "harness.grasp.synth"])
+    return ctx.Pool(workers)
 
 
 def _file_sha(path: Path) -> str:
@@ -135,7 +146,7 @@ def evaluate_file(
             for t in todo:
                 record(_task(t))
         else:
-            with mp.get_context("spawn").Pool(workers) as pool:
+            with worker_pool(workers) as pool:
                 for row in pool.imap_unordered(_task, todo, chunksize=1):
                     record(row)
     finally:
@@ -146,6 +157,3 @@ def evaluate_file(
                    stats=st["path"] if st else None)
     write_json(Path(out) / "summary.json", summary)
     return summary
-
-
-__all__ = ["evaluate_file", "evaluate_grasp", "scene_for", "is_mesh_ref"]

@@ -17,7 +17,6 @@ import numpy as np
 
 from harness.grasp.protocol import PushProtocol
 from harness.sim.scene import GraspScene
-from harness.sim.transforms import rotation_angle
 
 _AXES = {"x": 0, "y": 1, "z": 2}
 _BAD = [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
@@ -34,32 +33,40 @@ def direction_vector(d: str) -> np.ndarray:
     return v
 
 
-def _check(scene: GraspScene, data: mujoco.MjData, protocol: PushProtocol) -> None:
+def _check(data: mujoco.MjData, protocol: PushProtocol, max_speed: float) -> None:
     for w in _BAD:
         if data.warning[w].number:
             raise Unstable(f"MuJoCo warning {mujoco.mjtWarning(w).name} at t={data.time:.3f}s")
     if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
         raise Unstable(f"non-finite state at t={data.time:.3f}s")
-    speed = float(np.abs(data.qvel).max(initial=0.0))
-    if speed > protocol.max_speed:
-        raise Unstable(f"speed {speed:.1f} exceeds max_speed {protocol.max_speed} at t={data.time:.3f}s")
+    if max_speed > protocol.max_speed:
+        raise Unstable(f"speed {max_speed:.1f} exceeds max_speed {protocol.max_speed} by t={data.time:.3f}s")
 
 
 def _run(scene: GraspScene, data: mujoco.MjData, n: int, protocol: PushProtocol) -> tuple[float, float]:
-    """Step n times; return the max displacement (m) and rotation (deg) from the start."""
-    m = scene.model
-    p0, R0 = scene.object_pose(data)
-    max_d = max_r = 0.0
+    """Step n times; return the max displacement (m) and rotation (deg) from the start.
+
+    Pose and speed are sampled every ``check_every`` steps; MuJoCo's warning counters
+    and finiteness, which persist, are checked once at the end.
+    """
+    m, b = scene.model, scene.object_body
+    p0, q0 = data.xpos[b].copy(), data.xquat[b].copy()
+    max_d = max_speed = 0.0
+    min_dot = 1.0
     done = 0
     while done < n:
         k = min(protocol.check_every, n - done)
         mujoco.mj_step(m, data, k)
         done += k
-        _check(scene, data, protocol)
-        p, R = scene.object_pose(data)
-        max_d = max(max_d, float(np.linalg.norm(p - p0)))
-        max_r = max(max_r, np.degrees(rotation_angle(R0.T @ R)))
-    return max_d, max_r
+        max_d = max(max_d, float(np.linalg.norm(data.xpos[b] - p0)))
+        min_dot = min(min_dot, abs(float(data.xquat[b] @ q0)))
+        speed = float(np.abs(data.qvel).max(initial=0.0))
+        if not speed <= protocol.max_speed:  # also true for NaN
+            max_speed = speed if np.isfinite(speed) else np.inf
+            break
+        max_speed = max(max_speed, speed)
+    _check(data, protocol, max_speed)
+    return max_d, float(np.degrees(2 * np.arccos(min(1.0, min_dot))))
 
 
 def push_test(scene: GraspScene, data: mujoco.MjData, grasp: np.ndarray, protocol: PushProtocol) -> dict:

@@ -171,12 +171,12 @@ def synthesize(
     stopped. Returns a report with the yield and counts by outcome.
     """
     import dataclasses
-    import multiprocessing as mp
     import sys
     import time
 
     from tqdm import tqdm
 
+    from harness.grasp.evaluate import worker_pool
     from harness.results import ResultStore, write_json
     from harness.sim.hands import get_hand
     from harness.sim.objects import builtin_objects
@@ -196,7 +196,7 @@ def synthesize(
         if workers <= 1:
             results = map(_synth_task, todo)
         else:
-            pool = mp.get_context("spawn").Pool(workers)
+            pool = worker_pool(workers)
             results = pool.imap_unordered(_synth_task, todo)
         for r in results:
             store.append(r)

@@ -15,7 +15,6 @@ from dataclasses import dataclass
 from typing import Callable
 
 import mujoco
-import numpy as np
 
 from harness.sim import assets
 
@@ -165,7 +164,3 @@ def get_hand(name: str) -> HandSpec:
         return HANDS[name]
     except KeyError:
         raise ValueError(f"unknown hand {name!r}; known hands: {', '.join(HANDS)}") from None
-
-
-def pose_array(values) -> np.ndarray:
-    return np.asarray(values, dtype=float)

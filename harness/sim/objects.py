@@ -32,6 +32,7 @@ class Part:
     pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
     quat: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
     vertices: np.ndarray | None = field(default=None, compare=False)
+    _planes: tuple | None = field(default=None, compare=False, repr=False)
 
     def local(self, p: np.ndarray) -> np.ndarray:
         R = quat_to_matrix(self.quat)
@@ -75,17 +76,12 @@ class Part:
 
 
 def _hull_planes(part: Part) -> tuple[np.ndarray, np.ndarray]:
-    key = id(part.vertices)
-    hit = _PLANES.get(key)
-    if hit is None or hit[0] is not part.vertices:
+    """Outward unit normals n_i and offsets d_i of the hull, inside = {x : n_i.x <= d_i}."""
+    if part._planes is None:
         hull = trimesh.convex.convex_hull(part.vertices)
         n = np.asarray(hull.face_normals)
-        hit = (part.vertices, n, np.einsum("ij,ij->i", n, hull.triangles[:, 0]))
-        _PLANES[key] = hit
-    return hit[1], hit[2]
-
-
-_PLANES: dict[int, tuple] = {}
+        object.__setattr__(part, "_planes", (n, np.einsum("ij,ij->i", n, hull.triangles[:, 0])))
+    return part._planes
 
 
 @dataclass(frozen=True)

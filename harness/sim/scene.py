@@ -15,7 +15,7 @@ import trimesh
 
 from harness.sim.hands import MOUNT, HandSpec
 from harness.sim.objects import ObjectAsset
-from harness.sim.transforms import inv_T, make_T, matrix_to_quat, quat_to_matrix, rot6d_to_matrix
+from harness.sim.transforms import inv_T, make_T, matrix_to_quat, rot6d_to_matrix
 
 OBJECT_BODY = "object"
 N_HAND_POINTS = 3200
@@ -186,6 +186,3 @@ def root_to_palm(scene: GraspScene, joints: np.ndarray) -> np.ndarray:
     scene.set_grasp(d, grasp)
     pb = m.body(scene.hand.palm_body).id
     return make_T(d.xmat[pb].reshape(3, 3), d.xpos[pb])
-
-
-__all__ = ["GraspScene", "build_scene", "root_to_palm", "quat_to_matrix"]
