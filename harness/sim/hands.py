@@ -17,6 +17,7 @@ from typing import Callable
 import mujoco
 
 from harness.sim import assets
+from harness.sim.franka import franka_spec
 
 MOUNT = "hand_mount"
 
@@ -105,22 +106,8 @@ SHADOW = HandSpec(
 )
 
 
-def _franka_spec() -> mujoco.MjSpec:
-    d = assets.franka_dir()
-    xml = (
-        f'<mujoco><include file="{d}/assets.xml"/>'
-        f'<worldbody><include file="{d}/chain.xml"/></worldbody>'
-        f'<include file="{d}/actuator.xml"/></mujoco>'
-    )
-    spec = mujoco.MjSpec.from_string(xml)
-    # Includes resolve mesh files against the include's folder; the meshes sit in meshes/.
-    for mesh in spec.meshes:
-        mesh.file = mesh.file.replace("/franka_assets/", "/franka_assets/meshes/")
-    return spec
-
-
 def _build_panda_gripper() -> mujoco.MjSpec:
-    src = _franka_spec()
+    src = franka_spec()
     link7 = src.body("panda0_link7")
     src.delete(src.actuator("panda0_joint7"))
     src.delete(src.joint("robot:panda0_joint7"))

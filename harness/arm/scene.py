@@ -1,0 +1,213 @@
+"""Seeded cluttered tabletop scenes for the Franka Panda.
+
+World frame: the robot base (``panda0_link0``) at the origin, on the table, whose top
+is the plane z = 0. Obstacles are static boxes, cylinders and spheres resting on the
+table in front of the robot, ``min_gap`` apart (footprint circles), and none within
+``base_clearance`` of the base. A scene is fully described by its parameters
+(``scene.json``); the MJCF and the point cloud are derived from them.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+
+import mujoco
+import numpy as np
+import trimesh
+
+from harness.sim.franka import ARM_JOINTS, franka_spec
+
+TABLE_HALF = (0.7, 0.8, 0.025)
+TABLE_CENTER = (0.4, 0.0, -0.025)
+N_CLOUD = 4096
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    kind: str  # box | cylinder | sphere
+    size: tuple[float, ...]  # MuJoCo half sizes
+    pos: tuple[float, float, float]
+    yaw: float
+
+    @property
+    def quat(self) -> tuple[float, float, float, float]:
+        return (float(np.cos(self.yaw / 2)), 0.0, 0.0, float(np.sin(self.yaw / 2)))
+
+    @property
+    def footprint(self) -> float:
+        s = self.size
+        return float(np.hypot(s[0], s[1])) if self.kind == "box" else float(s[0])
+
+    @property
+    def top(self) -> float:
+        return self.pos[2] + (self.size[0] if self.kind == "sphere" else self.size[-1] if self.kind == "cylinder" else self.size[2])
+
+    def trimesh(self) -> trimesh.Trimesh:
+        s = self.size
+        if self.kind == "box":
+            m = trimesh.creation.box(extents=2 * np.asarray(s))
+        elif self.kind == "cylinder":
+            m = trimesh.creation.cylinder(radius=s[0], height=2 * s[1], sections=48)
+        else:
+            m = trimesh.creation.icosphere(subdivisions=3, radius=s[0])
+        T = trimesh.transformations.rotation_matrix(self.yaw, [0, 0, 1])
+        T[:3, 3] = self.pos
+        return m.apply_transform(T)
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    n_obstacles: tuple[int, int] = (3, 12)
+    region_x: tuple[float, float] = (0.25, 0.85)
+    region_y: tuple[float, float] = (-0.6, 0.6)
+    base_clearance: float = 0.3
+    min_gap: float = 0.04
+    box_half: tuple[tuple[float, float], ...] = ((0.02, 0.08), (0.02, 0.08), (0.03, 0.15))
+    cylinder: tuple[tuple[float, float], ...] = ((0.02, 0.06), (0.03, 0.15))
+    sphere_radius: tuple[float, float] = (0.03, 0.07)
+    max_tries: int = 500
+
+
+@dataclass(frozen=True)
+class ClutterScene:
+    scene_id: int
+    seed: int
+    obstacles: tuple[Obstacle, ...]
+    config: SceneConfig = field(default_factory=SceneConfig)
+
+    def to_dict(self) -> dict:
+        return {"scene_id": self.scene_id, "seed": self.seed,
+                "obstacles": [asdict(o) for o in self.obstacles], "config": asdict(self.config)}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ClutterScene":
+        cfg = SceneConfig(**{k: _tuples(v) for k, v in d["config"].items()})
+        obs = tuple(Obstacle(o["kind"], tuple(o["size"]), tuple(o["pos"]), float(o["yaw"])) for o in d["obstacles"])
+        return cls(int(d["scene_id"]), int(d["seed"]), obs, cfg)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=1, sort_keys=True) + "\n"
+
+    def geoms(self) -> list[dict]:
+        """The table and obstacles as MuJoCo geom attributes: the one source for spec and MJCF."""
+        out = [dict(name="table", type="box", size=TABLE_HALF, pos=TABLE_CENTER, quat=(1.0, 0, 0, 0),
+                    rgba=(0.55, 0.45, 0.35, 1))]
+        for i, o in enumerate(self.obstacles):
+            size = o.size if o.kind != "sphere" else (o.size[0],)
+            out.append(dict(name=f"obstacle{i}", type=o.kind, size=size, pos=o.pos, quat=o.quat,
+                            rgba=(0.3, 0.5, 0.8, 1)))
+        return out
+
+    def mjcf(self) -> str:
+        """Standalone MJCF of the table and obstacles (the robot is added from the wheel)."""
+        fmt = lambda v: " ".join(f"{x:.6g}" for x in v)  # noqa: E731
+        lines = [f'<mujoco model="clutter_{self.scene_id:04d}">', "  <worldbody>"]
+        for g in self.geoms():
+            lines.append(f'    <geom name="{g["name"]}" type="{g["type"]}" size="{fmt(g["size"])}" '
+                         f'pos="{fmt(g["pos"])}" quat="{fmt(g["quat"])}" rgba="{fmt(g["rgba"])}"/>')
+        lines += ["  </worldbody>", "</mujoco>", ""]
+        return "\n".join(lines)
+
+    def build_spec(self) -> mujoco.MjSpec:
+        spec = franka_spec()
+        spec.modelname = f"clutter_{self.scene_id:04d}"
+        spec.option.timestep = 0.002
+        # The real arm's controller compensates gravity; the position servos here do the rest.
+        for b in spec.bodies:
+            if b.name.startswith("panda0_"):
+                b.gravcomp = 1.0
+        for g in self.geoms():
+            spec.worldbody.add_geom(
+                name=g["name"], type=getattr(mujoco.mjtGeom, f"mjGEOM_{g['type'].upper()}"),
+                size=list(g["size"]) + [0.0] * (3 - len(g["size"])), pos=list(g["pos"]),
+                quat=list(g["quat"]), rgba=list(g["rgba"]), contype=1, conaffinity=1)
+        return spec
+
+    def point_cloud(self, n: int = N_CLOUD, seed: int = 0, table_share: float = 0.25) -> np.ndarray:
+        """(n, 3) surface points: ``table_share`` on the table top in the obstacle region
+        (widened by 0.15 m), the rest on the obstacles, area-weighted."""
+        rng = np.random.default_rng([seed, self.scene_id])
+        n_table = int(round(n * table_share))
+        c = self.config
+        tx = rng.uniform(c.region_x[0] - 0.15, c.region_x[1] + 0.15, n_table)
+        ty = rng.uniform(c.region_y[0] - 0.15, c.region_y[1] + 0.15, n_table)
+        table = np.stack([tx, ty, np.zeros(n_table)], 1)
+        mesh = trimesh.util.concatenate([o.trimesh() for o in self.obstacles])
+        pts, _ = trimesh.sample.sample_surface(mesh, n - n_table, seed=rng)
+        above = pts[:, 2] > 1e-6  # points on the bottom faces lie on the table; lift none
+        pts = np.where(above[:, None], pts, pts)
+        return np.concatenate([table, pts]).astype(np.float32)
+
+
+def _tuples(v):
+    if isinstance(v, list):
+        return tuple(_tuples(x) for x in v)
+    return v
+
+
+def make_scene(scene_id: int, seed: int = 0, config: SceneConfig = SceneConfig()) -> ClutterScene:
+    """Scene ``scene_id`` of the stream seeded by ``seed``: independent of every other id."""
+    rng = np.random.default_rng([seed, scene_id])
+    u = lambda lo_hi: float(rng.uniform(*lo_hi))  # noqa: E731
+    n = int(rng.integers(config.n_obstacles[0], config.n_obstacles[1] + 1))
+    placed: list[Obstacle] = []
+    tries = 0
+    while len(placed) < n and tries < config.max_tries:
+        tries += 1
+        kind = ("box", "cylinder", "sphere")[int(rng.integers(3))]
+        if kind == "box":
+            size = tuple(round(u(r), 4) for r in config.box_half)
+            z = size[2]
+        elif kind == "cylinder":
+            size = tuple(round(u(r), 4) for r in config.cylinder)
+            z = size[1]
+        else:
+            size = (round(u(config.sphere_radius), 4),)
+            z = size[0]
+        x, y = round(u(config.region_x), 4), round(u(config.region_y), 4)
+        cand = Obstacle(kind, size, (x, y, z), round(u((-np.pi, np.pi)), 4))
+        if np.hypot(x, y) - cand.footprint < config.base_clearance:
+            continue
+        if any(np.hypot(x - o.pos[0], y - o.pos[1]) < cand.footprint + o.footprint + config.min_gap for o in placed):
+            continue
+        placed.append(cand)
+    if len(placed) < config.n_obstacles[0]:
+        raise RuntimeError(f"scene {scene_id}: placed only {len(placed)} obstacles in {tries} tries")
+    return ClutterScene(scene_id, seed, tuple(placed), config)
+
+
+def split_ids(n_scenes: int, n_test: int, seed: int = 0) -> dict[str, list[int]]:
+    rng = np.random.default_rng([seed, 10_000_019])
+    test = sorted(int(i) for i in rng.choice(n_scenes, n_test, replace=False))
+    return {"train": [i for i in range(n_scenes) if i not in set(test)], "test": test}
+
+
+@dataclass
+class ArmModel:
+    """A compiled clutter scene with the indices execution and collision checks need."""
+
+    scene: ClutterScene
+    model: mujoco.MjModel
+    arm_qpos: np.ndarray
+    arm_dof: np.ndarray
+    arm_act: np.ndarray
+    finger_act: np.ndarray
+    limits: np.ndarray  # (7, 2)
+    arm_geoms: np.ndarray
+    obstacle_geoms: np.ndarray  # table first
+    ee_site: int
+
+    @classmethod
+    def build(cls, scene: ClutterScene) -> "ArmModel":
+        m = scene.build_spec().compile()
+        jids = [m.joint(n).id for n in ARM_JOINTS]
+        acts = [a for a in range(m.nu) if m.actuator_trnid[a, 0] in jids]
+        acts.sort(key=lambda a: jids.index(m.actuator_trnid[a, 0]))
+        fingers = [a for a in range(m.nu) if a not in acts]
+        world = {g for g in range(m.ngeom) if m.geom_bodyid[g] == 0}
+        arm = [g for g in range(m.ngeom) if m.geom_bodyid[g] != 0 and (m.geom_contype[g] or m.geom_conaffinity[g])]
+        obstacles = sorted(world)
+        return cls(scene, m, m.jnt_qposadr[jids].copy(), m.jnt_dofadr[jids].copy(), np.array(acts),
+                   np.array(fingers), m.jnt_range[jids].copy(), np.array(arm), np.array(obstacles),
+                   m.site("end_effector").id)
