@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 
+from harness.arm.dataset import DatasetError
 from harness.contract import InputError
 from harness.results import ResumeMismatch
 
@@ -62,6 +63,35 @@ def cmd_grasp_synth(args) -> int:
     return 0
 
 
+def cmd_clutter_make(args) -> int:
+    from harness.arm.dataset import make_dataset
+
+    report = make_dataset(args.out, n_scenes=args.n_scenes, seed=args.seed, n_test=args.n_test,
+                          trajectories_per_scene=args.trajectories_per_scene, workers=args.workers,
+                          progress=not args.quiet)
+    print(json.dumps(report, indent=2))
+    return 0
+
+
+def cmd_plan_eval(args) -> int:
+    import dataclasses
+
+    from harness.arm.evaluate import evaluate_planner
+    from harness.arm.execute import ExecConfig
+
+    try:
+        config = dataclasses.replace(ExecConfig(), **_params(args.param))
+    except TypeError as e:
+        raise InputError(f"bad --param: {e}") from None
+    s = evaluate_planner(args.planner, args.scenes, args.split, args.out, config=config, workers=args.workers,
+                         problems_per_scene=args.problems_per_scene, progress=not args.quiet)
+    keys = ("n_problems", "n_invalid", "success_rate", "mean_steps", "collision_rate", "max_penetration_mm",
+            "mean_path_length_rad", "final_ee_position_error_mm", "planning_time_ms_per_step")
+    print(json.dumps({k: s[k] for k in keys}, indent=2))
+    print(f"wrote {args.out}/plans.jsonl and {args.out}/summary.json", file=sys.stderr)
+    return 0
+
+
 def cmd_objects(args) -> int:
     from harness.sim.objects import builtin_objects, builtin_split
 
@@ -103,6 +133,29 @@ def build_parser() -> argparse.ArgumentParser:
     protocol_args(s)
     s.set_defaults(fn=cmd_grasp_synth)
 
+    c = sub.add_parser("clutter-make", help="Franka clutter dataset: scenes, IK problems, OMPL trajectories")
+    c.add_argument("--n-scenes", type=int, default=200)
+    c.add_argument("--n-test", type=int, default=40, help="scenes in the test split")
+    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--trajectories-per-scene", type=int, default=50,
+                   help="solved problems per scene, each with an expert trajectory")
+    c.add_argument("--out", required=True, help="dataset directory (reruns resume)")
+    c.add_argument("--workers", type=int, default=1)
+    c.add_argument("--quiet", action="store_true")
+    c.set_defaults(fn=cmd_clutter_make)
+
+    pe = sub.add_parser("plan-eval", help="score a planner by closed-loop execution")
+    pe.add_argument("--planner", required=True, help="l2, ompl, replay, or module:factory")
+    pe.add_argument("--scenes", required=True, help="dataset directory from clutter-make")
+    pe.add_argument("--split", default="test", help="train, test or all")
+    pe.add_argument("--out", required=True, help="results directory (reruns resume)")
+    pe.add_argument("--problems-per-scene", type=int, default=None, help="first N problems of each scene")
+    pe.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
+                    help="override an execution parameter, e.g. --param max_steps=300")
+    pe.add_argument("--workers", type=int, default=1)
+    pe.add_argument("--quiet", action="store_true")
+    pe.set_defaults(fn=cmd_plan_eval)
+
     o = sub.add_parser("objects", help="list the built-in objects and their split")
     o.set_defaults(fn=cmd_objects)
     return p
@@ -112,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.fn(args)
-    except (InputError, ResumeMismatch, ValueError) as e:
+    except (InputError, ResumeMismatch, DatasetError, ValueError) as e:
         print(f"harness {args.cmd}: error: {e}", file=sys.stderr)
         return EXIT_INPUT
 

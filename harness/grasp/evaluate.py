@@ -71,7 +71,7 @@ def load_stats(path: str | Path | None, hand_name: str) -> dict | None:
     return {"mean": mean, "std": std, "path": str(path)}
 
 
-def worker_pool(workers: int):
+def worker_pool(workers: int, maxtasksperchild: int | None = None):
     """A process pool forked from a clean server that has the harness imported.
 
     ``forkserver`` starts workers quickly (no re-import per worker) without forking
@@ -79,7 +79,7 @@ def worker_pool(workers: int):
     """
     ctx = mp.get_context("forkserver")
     ctx.set_forkserver_preload(["harness.grasp.evaluate", "harness.grasp.synth"])
-    return ctx.Pool(workers)
+    return ctx.Pool(workers, maxtasksperchild=maxtasksperchild)
 
 
 def _file_sha(path: Path) -> str:

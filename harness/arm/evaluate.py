@@ -1,0 +1,142 @@
+"""plan-eval: execute a planner on every problem of a split, write rows, resume.
+
+Metrics (from the rows alone):
+    success_rate                 ||q - q_goal||_2 < success_tol within max_steps
+    mean_steps                   planning steps to success; failures count as max_steps (paper)
+    collision_rate               episodes with an arm-obstacle or arm-table contact deeper than
+                                 collision_depth_mm (1 mm)
+    success_without_collision_rate
+    max_penetration_mm           deepest such contact over all episodes (and its mean)
+    mean_path_length_rad         sum of ||q_{t+1} - q_t||_2 over executed planning steps
+    final_ee_position_error_mm   end-effector distance to the goal position at the end
+    planning_time_ms_per_step    wall time of the planner's act(), per planning step
+Invalid and unstable episodes count as failures and are left out of the motion means.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from harness.arm.dataset import DatasetError, load_dataset, load_problems, load_scene, load_trajectories, scene_ids
+from harness.arm.execute import Episode, ExecConfig, Executor
+from harness.arm.planners import PLANNERS, make_planner
+from harness.arm.scene import ArmModel
+from harness.results import ResultStore, write_json
+
+_WORKER: dict = {}
+
+
+def resolve_planner(name: str):
+    """A built-in planner name, or ``module:factory`` returning an object with reset/act."""
+    if name in PLANNERS:
+        return make_planner(name)
+    if ":" in name:
+        mod, fn = name.split(":", 1)
+        try:
+            return getattr(importlib.import_module(mod), fn)()
+        except (ImportError, AttributeError) as e:
+            raise ValueError(f"cannot load planner {name!r}: {e}") from None
+    raise ValueError(f"unknown planner {name!r}; built in: {', '.join(PLANNERS)}, or module:factory")
+
+
+def _episode_task(args) -> dict:
+    root, sid, k, planner_name, cfg = args
+    if _WORKER.get("planner_name") != planner_name:
+        _WORKER.update(planner_name=planner_name, planner=resolve_planner(planner_name))
+    if _WORKER.get("sid") != sid:
+        scene, cloud = load_scene(root, sid)
+        _WORKER.update(sid=sid, scene=scene, cloud=cloud, problems=load_problems(root, sid),
+                       trajectories=load_trajectories(root, sid),
+                       executor=Executor(ArmModel.build(scene), ExecConfig(**cfg)))
+    w = _WORKER
+    traj = w["trajectories"][k] if k < len(w["trajectories"]) else None
+    episode = Episode(w["scene"], w["problems"][k], w["cloud"], traj)
+    try:
+        row = w["executor"].run(episode, w["planner"])
+    except Exception as e:  # noqa: BLE001 - a planner's own failure is that episode's result
+        row = {"status": "invalid", "error": f"planner raised {type(e).__name__}: {e}"}
+    row.update(index=f"{sid:04d}/{k:03d}", scene_id=sid, problem=k)
+    return row
+
+
+def _mean(xs):
+    xs = [x for x in xs if x is not None]
+    return float(np.mean(xs)) if xs else None
+
+
+def summarize(rows: list[dict], config: ExecConfig) -> dict:
+    n = len(rows)
+    ok = [r for r in rows if r["status"] == "success"]
+    moved = [r for r in rows if r["status"] in ("success", "fail")]
+    per_scene: dict[int, dict] = {}
+    for sid in sorted({r["scene_id"] for r in rows}):
+        rs = [r for r in rows if r["scene_id"] == sid]
+        per_scene[str(sid)] = {
+            "n_problems": len(rs),
+            "success_rate": sum(r["status"] == "success" for r in rs) / len(rs),
+            "collision_rate": sum(bool(r.get("collision")) for r in rs) / len(rs),
+            "mean_steps": _mean(r.get("steps", config.max_steps) if r["status"] != "invalid" else config.max_steps for r in rs),
+        }
+    return {
+        "n_problems": n,
+        "n_invalid": sum(r["status"] == "invalid" for r in rows),
+        "n_unstable": sum(r["status"] == "unstable" for r in rows),
+        "success_rate": len(ok) / n if n else None,
+        "success_without_collision_rate": sum(not r["collision"] for r in ok) / n if n else None,
+        "mean_steps": _mean(r["steps"] if r["status"] == "success" else config.max_steps for r in rows),
+        "collision_rate": sum(bool(r.get("collision")) for r in rows) / n if n else None,
+        "max_penetration_mm": max((r["max_penetration_mm"] for r in moved), default=None),
+        "mean_penetration_mm": _mean(r["max_penetration_mm"] for r in moved),
+        "mean_path_length_rad": _mean(r["path_length_rad"] for r in moved),
+        "mean_path_length_rad_success": _mean(r["path_length_rad"] for r in ok),
+        "final_ee_position_error_mm": _mean(r["final_ee_position_error_mm"] for r in moved),
+        "planning_time_ms_per_step": _mean(r["planning_time_ms_per_step"] for r in moved),
+        "per_scene": per_scene,
+    }
+
+
+def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Path,
+                     config: ExecConfig = ExecConfig(), workers: int = 1, problems_per_scene: int | None = None,
+                     progress: bool = True) -> dict:
+    from harness.grasp.evaluate import worker_pool
+
+    resolve_planner(planner)  # fail early on a bad name
+    root = Path(scenes).resolve()
+    ds = load_dataset(root)
+    ids = scene_ids(root, split)
+    tasks = []
+    for sid in ids:
+        n = len(load_problems(root, sid))
+        load_scene(root, sid)
+        tasks += [(str(root), sid, k, planner, config.to_dict()) for k in range(n)][:problems_per_scene]
+    if not tasks:
+        raise DatasetError(f"split {split!r} of {root} has no problems")
+    meta = {"planner": planner, "scenes": str(root), "dataset": ds["meta"], "split": split,
+            "problems_per_scene": problems_per_scene, "config": config.to_dict()}
+    store = ResultStore(out, "plans.jsonl", meta)
+    todo = [t for t in tasks if f"{t[1]:04d}/{t[2]:03d}" not in store]
+    with tqdm(total=len(tasks), initial=len(tasks) - len(todo), desc=f"plan-eval {planner}", unit="episode",
+              disable=not progress, file=sys.stderr) as bar:
+        if workers <= 1:
+            results = map(_episode_task, todo)
+            for r in results:
+                store.append(r)
+                bar.update(1)
+        else:
+            with worker_pool(workers) as pool:
+                for r in pool.imap_unordered(_episode_task, todo, chunksize=4):
+                    store.append(r)
+                    bar.update(1)
+    rows = store.finalize()
+    for r in rows:
+        if r["status"] == "invalid":
+            print(f"episode {r['index']}: {r['error']}", file=sys.stderr)
+    summary = summarize(rows, config)
+    summary.update(config=config.to_dict(), planner=planner, split=split, scenes=str(root))
+    write_json(Path(out) / "summary.json", summary)
+    return summary

@@ -1,0 +1,175 @@
+"""Closed-loop execution: how a planner is scored.
+
+Each planning step the planner sees the observation and returns the next joint target;
+the arm's position servos track it for ``physics_steps`` MuJoCo steps, and the measured
+joints become the next observation. An episode succeeds when ||q - q_goal||_2 <
+``success_tol`` (SceneDiffuser: 0.2 rad) within ``max_steps`` planning steps (300).
+
+Observation (``dict`` of NumPy arrays; the TensorDict keys of the arm environment):
+    cloud      (4096, 3)  scene point cloud, world frame
+    q          (7,)       measured arm joints
+    q_goal     (7,)       goal joints (mink IK of the goal pose)
+    goal_pose  (7,)       goal end-effector position and quaternion (w, x, y, z)
+    history    (H, 7)     the last H measured joint states, oldest first (padded with the start)
+    step       ()         planning-step index, from 0
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+from typing import Protocol
+
+import mujoco
+import numpy as np
+
+from harness.arm.problems import Problem
+from harness.arm.scene import ArmModel, ClutterScene
+
+_BAD = [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
+                         mujoco.mjtWarning.mjWARN_BADQVEL)]
+
+
+@dataclass(frozen=True)
+class ExecConfig:
+    max_steps: int = 300
+    physics_steps: int = 20  # MuJoCo steps (of 2 ms) per planning step
+    success_tol: float = 0.2
+    history: int = 8
+    check_every: int = 5  # physics steps between contact checks
+    collision_depth_mm: float = 1.0
+    limit_tol: float = 1e-6
+    fingers: float = 0.04
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class Episode:
+    """What a planner may know about the episode before its first step."""
+
+    scene: ClutterScene
+    problem: Problem
+    cloud: np.ndarray
+    trajectory: np.ndarray | None = None  # the stored expert path, where there is one
+
+
+class Planner(Protocol):
+    def reset(self, episode: Episode) -> None: ...
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray: ...
+
+
+class InvalidAction(Exception):
+    pass
+
+
+def check_action(target, limits: np.ndarray, tol: float) -> np.ndarray:
+    a = np.asarray(target, dtype=float)
+    if a.shape != (7,):
+        raise InvalidAction(f"planner returned shape {a.shape}, expected (7,)")
+    if not np.isfinite(a).all():
+        raise InvalidAction(f"planner returned non-finite joints at {np.flatnonzero(~np.isfinite(a)).tolist()}")
+    out = np.flatnonzero((a < limits[:, 0] - tol) | (a > limits[:, 1] + tol))
+    if len(out):
+        k = int(out[0])
+        raise InvalidAction(f"planner target joint {k + 1} = {a[k]:.4g} is outside [{limits[k, 0]:.4g}, {limits[k, 1]:.4g}]")
+    return a
+
+
+class Executor:
+    """Runs episodes on one scene's compiled model."""
+
+    def __init__(self, arm: ArmModel, config: ExecConfig = ExecConfig()):
+        self.arm, self.config = arm, config
+        m = arm.model
+        self.data = mujoco.MjData(m)
+        self.finger_q = np.array([m.jnt_qposadr[m.actuator_trnid[a, 0]] for a in arm.finger_act])
+        moving = np.zeros(m.ngeom, bool)
+        moving[[g for g in arm.arm_geoms if m.body_weldid[m.geom_bodyid[g]] != 0]] = True
+        obstacle = np.zeros(m.ngeom, bool)
+        obstacle[arm.obstacle_geoms] = True
+        self.moving, self.obstacle = moving, obstacle
+
+    def reset(self, q: np.ndarray) -> None:
+        m, d, arm = self.arm.model, self.data, self.arm
+        mujoco.mj_resetData(m, d)
+        d.qpos[arm.arm_qpos] = q
+        d.qpos[self.finger_q] = self.config.fingers
+        d.ctrl[arm.arm_act] = q
+        d.ctrl[arm.finger_act] = self.config.fingers
+        mujoco.mj_forward(m, d)
+
+    def penetration(self) -> float:
+        """Deepest arm-obstacle (or arm-table) penetration now, in metres (0 if none)."""
+        d = self.data
+        n = d.ncon
+        if n == 0:
+            return 0.0
+        g1, g2, dist = d.contact.geom1[:n], d.contact.geom2[:n], d.contact.dist[:n]
+        pair = (self.moving[g1] & self.obstacle[g2]) | (self.moving[g2] & self.obstacle[g1])
+        return float(max(0.0, -dist[pair].min(initial=0.0)))
+
+    def track(self, target: np.ndarray) -> float:
+        """Track ``target`` for one planning step; return the deepest penetration seen."""
+        c, m, d = self.config, self.arm.model, self.data
+        d.ctrl[self.arm.arm_act] = target
+        deepest, done = 0.0, 0
+        while done < c.physics_steps:
+            k = min(c.check_every, c.physics_steps - done)
+            mujoco.mj_step(m, d, k)
+            done += k
+            deepest = max(deepest, self.penetration())
+        return deepest
+
+    def q(self) -> np.ndarray:
+        return self.data.qpos[self.arm.arm_qpos].copy()
+
+    def ee(self) -> np.ndarray:
+        return self.data.site_xpos[self.arm.ee_site].copy()
+
+    def run(self, episode: Episode, planner: Planner) -> dict:
+        c, p = self.config, episode.problem
+        self.reset(p.q_start)
+        planner.reset(episode)
+        q = self.q()
+        history = [q.copy()] * c.history
+        path_len, deepest, think = 0.0, 0.0, 0.0
+        steps, status, error = 0, "fail", None
+        if np.linalg.norm(q - p.q_goal) < c.success_tol:
+            status = "success"
+        while status != "success" and steps < c.max_steps:
+            obs = {"cloud": episode.cloud, "q": q, "q_goal": p.q_goal, "goal_pose": p.goal_pose,
+                   "history": np.stack(history), "step": np.asarray(steps)}
+            t = time.perf_counter()
+            try:
+                target = check_action(planner.act(obs), self.arm.limits, c.limit_tol)
+            except InvalidAction as e:
+                status, error = "invalid", str(e)
+                break
+            finally:
+                think += time.perf_counter() - t
+            deepest = max(deepest, self.track(target))
+            steps += 1
+            if any(self.data.warning[w].number for w in _BAD) or not np.isfinite(self.data.qpos).all():
+                status, error = "unstable", "MuJoCo reported a bad state during tracking"
+                break
+            q_new = self.q()
+            path_len += float(np.linalg.norm(q_new - q))
+            q = q_new
+            history = history[1:] + [q.copy()]
+            if np.linalg.norm(q - p.q_goal) < c.success_tol:
+                status = "success"
+        return {
+            "status": status,
+            "steps": steps if status == "success" else c.max_steps,
+            "steps_run": steps,
+            "collision": deepest * 1000 > c.collision_depth_mm,
+            "max_penetration_mm": round(deepest * 1000, 4),
+            "path_length_rad": round(path_len, 6),
+            "final_joint_error_rad": round(float(np.linalg.norm(q - p.q_goal)), 6),
+            "final_ee_position_error_mm": round(float(np.linalg.norm(self.ee() - p.goal_pose[:3])) * 1000, 4),
+            "planning_time_ms_per_step": round(think * 1000 / max(steps, 1), 4),
+            "error": error,
+        }

@@ -1,0 +1,77 @@
+"""Planners that come with the benchmark. Learned planners use the same interface.
+
+l2      The paper's deterministic baseline: a capped step toward the goal in joint space,
+        q_target = q + min(1, delta / ||q_goal - q||) (q_goal - q); it ignores the scene.
+ompl    The expert as an upper reference: plans once per episode with RRTConnect on the
+        episode's scene, then plays the waypoints, one per planning step.
+replay  Plays the stored expert trajectory of the problem.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from harness.arm.execute import Episode
+
+
+class L2Planner:
+    def __init__(self, max_step: float = 0.1):
+        self.max_step = max_step
+
+    def reset(self, episode: Episode) -> None:
+        pass
+
+    def act(self, obs: dict) -> np.ndarray:
+        delta = obs["q_goal"] - obs["q"]
+        n = float(np.linalg.norm(delta))
+        return obs["q"] + delta * min(1.0, self.max_step / n) if n > 0 else obs["q"].copy()
+
+
+class _Follower:
+    """Plays a waypoint path: waypoint k + 1 at planning step k, then holds the last."""
+
+    path: np.ndarray
+
+    def act(self, obs: dict) -> np.ndarray:
+        return self.path[min(int(obs["step"]) + 1, len(self.path) - 1)].copy()
+
+
+class ReplayPlanner(_Follower):
+    def reset(self, episode: Episode) -> None:
+        if episode.trajectory is None:
+            raise ValueError(f"scene {episode.scene.scene_id} problem {episode.problem.index} has no stored trajectory")
+        self.path = episode.trajectory
+
+
+class OMPLPlanner(_Follower):
+    """Plans at its first act(), so the planning time counts toward the episode's."""
+
+    def __init__(self):
+        self._expert = None
+        self._scene_id = None
+
+    def reset(self, episode: Episode) -> None:
+        self.episode, self.path = episode, None
+
+    def act(self, obs: dict) -> np.ndarray:
+        if self.path is None:
+            from harness.arm.collision import CollisionChecker
+            from harness.arm.expert import Expert
+            from harness.arm.scene import ArmModel
+
+            scene = self.episode.scene
+            if self._scene_id != scene.scene_id:
+                self._expert = Expert(CollisionChecker(ArmModel.build(scene)))
+                self._scene_id = scene.scene_id
+            path, _ = self._expert.plan(obs["q"], obs["q_goal"])
+            self.path = path if path is not None else np.stack([obs["q"]])  # no plan: hold still
+        return super().act(obs)
+
+
+PLANNERS = {"l2": L2Planner, "ompl": OMPLPlanner, "replay": ReplayPlanner}
+
+
+def make_planner(name: str):
+    if name not in PLANNERS:
+        raise ValueError(f"unknown planner {name!r}; built in: {', '.join(PLANNERS)}")
+    return PLANNERS[name]()
