@@ -22,7 +22,9 @@ from harness.arm.collision import CollisionChecker
 from harness.arm.scene import ArmModel
 from harness.sim.franka import EE_SITE
 
-HOME = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
+# The ready pose. This model's link-6 frame is turned a quarter turn from Franka's own
+# description, so joint 6 reads 0 where the datasheet's ready pose has pi/2.
+HOME = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 0.0, 0.785])
 FINGERS_OPEN = 0.04
 
 

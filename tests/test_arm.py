@@ -1,0 +1,189 @@
+import json
+import shutil
+
+import mujoco
+import numpy as np
+import pytest
+
+from harness.arm.collision import CollisionChecker
+from harness.arm.dataset import load_problems, load_trajectories, make_dataset, scene_dir
+from harness.arm.evaluate import evaluate_planner
+from harness.arm.execute import Episode, Executor
+from harness.arm.expert import Expert, ExpertConfig, path_is_valid
+from harness.arm.ik import HOME, GoalIK, IKConfig, pose_error
+from harness.arm.planners import L2Planner
+from harness.arm.problems import Problem
+from harness.arm.scene import ArmModel, ClutterScene, Obstacle, make_scene
+from harness.cli import main
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    root = tmp_path_factory.mktemp("clutter") / "ds"
+    report = make_dataset(root, n_scenes=3, n_test=1, trajectories_per_scene=3, workers=1, progress=False)
+    assert report["n_trajectories"] == 9
+    return root
+
+
+def _fk(arm, q):
+    d = mujoco.MjData(arm.model)
+    d.qpos[arm.arm_qpos] = q
+    mujoco.mj_kinematics(arm.model, d)
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, d.site_xmat[arm.ee_site])
+    return np.concatenate([d.site_xpos[arm.ee_site], quat])
+
+
+def _problem(arm, q0, q1):
+    return Problem(arm.scene.scene_id, 0, _fk(arm, q0), _fk(arm, q1), np.asarray(q0), np.asarray(q1))
+
+
+def _run(arm, problem, planner):
+    return Executor(arm).run(Episode(arm.scene, problem, np.zeros((8, 3))), planner)
+
+
+def test_straight_line_in_empty_scene_succeeds():
+    arm = ArmModel.build(ClutterScene(900, 0, ()))
+    goal = HOME + np.array([0.8, 0.3, -0.3, 0.4, 0.2, -0.3, 0.5])
+    row = _run(arm, _problem(arm, HOME, goal), L2Planner(max_step=0.1))
+    assert row["status"] == "success" and not row["collision"]
+    assert row["final_joint_error_rad"] < 0.2 and row["steps"] < 300
+
+
+def _ik_pose(ik, arm, pos):
+    quat = _fk(arm, HOME)[3:]
+    r = ik.solve(np.asarray(pos), quat, np.random.default_rng(0))
+    assert r.reason is None, r.reason
+    return r.q
+
+
+def test_plan_through_a_box_is_flagged_as_collision():
+    free = ArmModel.build(ClutterScene(901, 0, ()))
+    ik = GoalIK(free)
+    q0, q1 = _ik_pose(ik, free, [0.5, -0.3, 0.2]), _ik_pose(ik, free, [0.5, 0.3, 0.2])
+    wall = ClutterScene(902, 0, (Obstacle("box", (0.15, 0.03, 0.2), (0.5, 0.0, 0.2), 0.0),))
+    arm = ArmModel.build(wall)
+    row = _run(arm, _problem(arm, q0, q1), L2Planner(max_step=0.1))
+    assert row["collision"] and row["max_penetration_mm"] > 1.0
+
+
+def test_ik_meets_tolerance_and_reports_failures():
+    arm = ArmModel.build(make_scene(3))
+    ik = GoalIK(arm)
+    cfg = IKConfig()
+    from harness.arm.problems import PoseSampler
+
+    rng = np.random.default_rng(1)
+    sampler = PoseSampler(arm)
+    solved = 0
+    for _ in range(4):
+        pose = sampler.sample(rng)
+        r = ik.solve(pose[:3], pose[3:], rng)
+        if r.reason is None:
+            solved += 1
+            d = mujoco.MjData(arm.model)
+            d.qpos[arm.arm_qpos] = r.q
+            mujoco.mj_kinematics(arm.model, d)
+            pos_err, rot_err = pose_error(d, arm.ee_site, pose[:3], pose[3:])
+            assert pos_err < cfg.pos_tol and rot_err < cfg.rot_tol_deg
+            assert CollisionChecker(arm).is_valid(r.q)
+    assert solved >= 2
+    quat = _fk(arm, HOME)[3:]
+    far = ik.solve(np.array([2.0, 0.0, 0.5]), quat, rng)
+    assert far.q is None and "no convergence" in far.reason
+    o = arm.scene.obstacles[0]
+    inside = ik.solve(np.array([o.pos[0], o.pos[1], o.pos[2] * 0.5]), quat, rng)
+    assert inside.q is None and inside.reason
+
+
+def test_expert_paths_pass_the_collision_check_at_their_resolution(dataset):
+    step = ExpertConfig().check_step
+    for sid in range(3):
+        scene = make_scene(sid)
+        checker = CollisionChecker(ArmModel.build(scene))
+        paths, problems = load_trajectories(dataset, sid), load_problems(dataset, sid)
+        assert len(paths) == len(problems) == 3
+        for path, p in zip(paths, problems):
+            assert np.allclose(path[0], p.q_start, atol=1e-6) and np.allclose(path[-1], p.q_goal, atol=1e-6)
+            assert path_is_valid(checker, path, step)
+            assert np.linalg.norm(np.diff(path, axis=0), axis=1).max() <= ExpertConfig().waypoint_step + 1e-6
+
+
+def test_expert_reports_a_start_in_collision():
+    arm = ArmModel.build(ClutterScene(904, 0, (Obstacle("box", (0.1, 0.1, 0.1), (0.5, 0.0, 0.1), 0.0),)))
+    expert = Expert(CollisionChecker(arm))
+    free = ArmModel.build(ClutterScene(903, 0, ()))
+    q_bad = _ik_pose(GoalIK(free), free, [0.5, 0.0, 0.15])
+    path, why = expert.plan(q_bad, HOME)
+    assert path is None and "start in collision" in why
+
+
+def test_generator_is_deterministic(dataset, tmp_path):
+    again = tmp_path / "again"
+    make_dataset(again, n_scenes=3, n_test=1, trajectories_per_scene=3, workers=2, progress=False)
+    for f in sorted(p.relative_to(dataset) for p in dataset.rglob("*") if p.is_file()):
+        assert (dataset / f).read_bytes() == (again / f).read_bytes(), f
+    assert make_scene(7, seed=1) == make_scene(7, seed=1) and make_scene(7, seed=1) != make_scene(7, seed=2)
+
+
+def test_replay_of_expert_trajectories_succeeds(dataset, tmp_path):
+    s = evaluate_planner("replay", dataset, "all", tmp_path / "replay", progress=False)
+    assert s["n_problems"] == 9 and s["success_rate"] == 1.0 and s["collision_rate"] == 0.0
+    rows = [json.loads(x) for x in (tmp_path / "replay" / "plans.jsonl").read_text().splitlines()]
+    assert [r["index"] for r in rows] == sorted(r["index"] for r in rows)
+
+
+def test_plan_eval_resumes_after_a_torn_row(dataset, tmp_path):
+    full = evaluate_planner("l2", dataset, "all", tmp_path / "a", progress=False)
+    p = tmp_path / "a" / "plans.jsonl"
+    lines = p.read_text().splitlines(keepends=True)
+    p.write_text("".join(lines[:4]) + lines[4][:10])  # a kill mid-write
+    again = evaluate_planner("l2", dataset, "all", tmp_path / "a", progress=False)
+    strip = lambda s: {k: v for k, v in s.items() if k != "planning_time_ms_per_step"}  # noqa: E731
+    full_rows = [json.loads(x) for x in lines]
+    again_rows = [json.loads(x) for x in p.read_text().splitlines()]
+    key = lambda r: {k: v for k, v in r.items() if k != "planning_time_ms_per_step"}  # noqa: E731
+    assert [key(r) for r in again_rows] == [key(r) for r in full_rows]
+    assert strip(again) == strip(full)
+
+
+class NaNPlanner(L2Planner):
+    def act(self, obs):
+        return np.full(7, np.nan)
+
+
+class WideplannerPlanner(L2Planner):
+    def act(self, obs):
+        return np.zeros(9)
+
+
+class OutOfLimitsPlanner(L2Planner):
+    def act(self, obs):
+        q = obs["q"].copy()
+        q[3] = 0.5  # joint 4 range is [-3.07, -0.4]
+        return q
+
+
+@pytest.mark.parametrize("planner,words", [
+    ("test_arm:NaNPlanner", "non-finite"),
+    ("test_arm:WideplannerPlanner", "shape (9,)"),
+    ("test_arm:OutOfLimitsPlanner", "joint 4"),
+])
+def test_bad_planner_output_is_invalid_and_the_run_goes_on(dataset, tmp_path, planner, words):
+    s = evaluate_planner(planner, dataset, "test", tmp_path / "bad", progress=False)
+    rows = [json.loads(x) for x in (tmp_path / "bad" / "plans.jsonl").read_text().splitlines()]
+    assert s["n_problems"] == 3 and s["n_invalid"] == 3 and s["success_rate"] == 0.0
+    assert all(r["status"] == "invalid" and words in r["error"] for r in rows)
+
+
+def test_missing_or_corrupt_scene_directory_exits_2(dataset, tmp_path, capsys):
+    assert main(["plan-eval", "--planner", "l2", "--scenes", str(tmp_path / "nope"), "--out", str(tmp_path / "o"),
+                 "--quiet"]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    broken = tmp_path / "broken"
+    shutil.copytree(dataset, broken)
+    test_id = json.loads((broken / "split.json").read_text())["test"][0]
+    (scene_dir(broken, test_id) / "scene.json").write_text("{not json")
+    assert main(["plan-eval", "--planner", "l2", "--scenes", str(broken), "--out", str(tmp_path / "o2"),
+                 "--quiet"]) == 2
+    assert "missing or corrupt" in capsys.readouterr().err
