@@ -134,14 +134,14 @@ class Executor:
         self.reset(p.q_start)
         planner.reset(episode)
         q = self.q()
-        history = [q.copy()] * c.history
+        history = np.tile(q, (c.history, 1))
         path_len, deepest, think = 0.0, 0.0, 0.0
         steps, status, error = 0, "fail", None
         if np.linalg.norm(q - p.q_goal) < c.success_tol:
             status = "success"
         while status != "success" and steps < c.max_steps:
             obs = {"cloud": episode.cloud, "q": q, "q_goal": p.q_goal, "goal_pose": p.goal_pose,
-                   "history": np.stack(history), "step": np.asarray(steps)}
+                   "history": history.copy(), "step": np.asarray(steps)}
             t = time.perf_counter()
             try:
                 target = check_action(planner.act(obs), self.arm.limits, c.limit_tol)
@@ -152,13 +152,14 @@ class Executor:
                 think += time.perf_counter() - t
             deepest = max(deepest, self.track(target))
             steps += 1
-            if any(self.data.warning[w].number for w in _BAD) or not np.isfinite(self.data.qpos).all():
+            q_new = self.q()
+            if not np.isfinite(q_new).all() or any(self.data.warning[w].number for w in _BAD):
                 status, error = "unstable", "MuJoCo reported a bad state during tracking"
                 break
-            q_new = self.q()
             path_len += float(np.linalg.norm(q_new - q))
             q = q_new
-            history = history[1:] + [q.copy()]
+            history[:-1] = history[1:]
+            history[-1] = q
             if np.linalg.norm(q - p.q_goal) < c.success_tol:
                 status = "success"
         return {
