@@ -105,7 +105,7 @@ def make_dataset(out: str | Path, n_scenes: int = 200, seed: int = 0, n_test: in
                  expert_config: ExpertConfig = ExpertConfig()) -> dict:
     from tqdm import tqdm
 
-    from harness.grasp.evaluate import worker_pool
+    from harness.parallel import worker_pool
 
     if n_test >= n_scenes or n_test < 0:
         raise DatasetError(f"--n-test {n_test} must be in [0, n_scenes={n_scenes})")

@@ -103,7 +103,7 @@ def summarize(rows: list[dict], config: ExecConfig) -> dict:
 def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Path,
                      config: ExecConfig = ExecConfig(), workers: int = 1, problems_per_scene: int | None = None,
                      progress: bool = True) -> dict:
-    from harness.grasp.evaluate import worker_pool
+    from harness.parallel import worker_pool
 
     resolve_planner(planner)  # fail early on a bad name
     root = Path(scenes).resolve()

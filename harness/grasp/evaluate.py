@@ -7,7 +7,6 @@ model per (hand, object), so nothing is compiled twice per row.
 from __future__ import annotations
 
 import hashlib
-import multiprocessing as mp
 import sys
 from pathlib import Path
 
@@ -19,6 +18,7 @@ from harness.contract import GraspFile, InputError, load_grasp_file, sigma_level
 from harness.grasp.metrics import summarize
 from harness.grasp.protocol import PushProtocol
 from harness.grasp.push_test import push_test
+from harness.parallel import worker_pool
 from harness.results import ResultStore, write_json
 from harness.sim.hands import get_hand
 from harness.sim.objects import resolve_object
@@ -69,17 +69,6 @@ def load_stats(path: str | Path | None, hand_name: str) -> dict | None:
     if mean.shape != (n,) or std.shape != (n,):
         raise InputError(f"stats file {str(path)!r} has {mean.shape[0]} joints, hand {hand_name} has {n}")
     return {"mean": mean, "std": std, "path": str(path)}
-
-
-def worker_pool(workers: int, maxtasksperchild: int | None = None):
-    """A process pool forked from a clean server that has the harness imported.
-
-    ``forkserver`` starts workers quickly (no re-import per worker) without forking
-    the caller, which may hold threads (torch, TorchRL).
-    """
-    ctx = mp.get_context("forkserver")
-    ctx.set_forkserver_preload(["harness.grasp.evaluate", "harness.grasp.synth"])
-    return ctx.Pool(workers, maxtasksperchild=maxtasksperchild)
 
 
 def _file_sha(path: Path) -> str:

@@ -176,7 +176,7 @@ def synthesize(
 
     from tqdm import tqdm
 
-    from harness.grasp.evaluate import worker_pool
+    from harness.parallel import worker_pool
     from harness.results import ResultStore, write_json
     from harness.sim.hands import get_hand
     from harness.sim.objects import builtin_objects
