@@ -87,6 +87,7 @@ def test_ik_meets_tolerance_and_reports_failures():
             pos_err, rot_err = pose_error(d, arm.ee_site, pose[:3], pose[3:])
             assert pos_err < cfg.pos_tol and rot_err < cfg.rot_tol_deg
             assert CollisionChecker(arm).is_valid(r.q)
+            assert ((r.q >= arm.limits[:, 0]) & (r.q <= arm.limits[:, 1])).all()
     assert solved >= 2
     quat = _fk(arm, HOME)[3:]
     far = ik.solve(np.array([2.0, 0.0, 0.5]), quat, rng)

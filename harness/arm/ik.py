@@ -102,7 +102,10 @@ class GoalIK:
             err = pose_error(self.cfg.data, arm.ee_site, pos, quat)
             if err[0] < c.pos_tol and err[1] < c.rot_tol_deg:
                 break
-        q7 = self.cfg.q[arm.arm_qpos].copy()
+        # Integration can end a hair past a limit; the goal must lie inside them.
+        q7 = np.clip(self.cfg.q[arm.arm_qpos], arm.limits[:, 0], arm.limits[:, 1])
+        self.cfg.update(self._full(q7))
+        err = pose_error(self.cfg.data, arm.ee_site, pos, quat)
         if not (err[0] < c.pos_tol and err[1] < c.rot_tol_deg):
             return IKResult(None, *err, f"no convergence: {err[0] * 1000:.2f} mm, {err[1]:.2f} deg")
         hit = self.checker.first_collision(q7)

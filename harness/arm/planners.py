@@ -1,7 +1,9 @@
 """Planners that come with the benchmark. Learned planners use the same interface.
 
 l2      The paper's deterministic baseline: a capped step toward the goal in joint space,
-        q_target = q + min(1, delta / ||q_goal - q||) (q_goal - q); it ignores the scene.
+        q_target = clip(q + min(1, delta / ||q_goal - q||) (q_goal - q), joint limits);
+        it ignores the scene. (The clip matters only when the measured joints sit a hair
+        past a soft MuJoCo limit.)
 ompl    The expert as an upper reference: plans once per episode with RRTConnect on the
         episode's scene, then plays the waypoints, one per planning step.
 replay  Plays the stored expert trajectory of the problem.
@@ -12,11 +14,13 @@ from __future__ import annotations
 import numpy as np
 
 from harness.arm.execute import Episode
+from harness.sim.franka import arm_joint_limits
 
 
 class L2Planner:
     def __init__(self, max_step: float = 0.1):
         self.max_step = max_step
+        self.limits = arm_joint_limits()
 
     def reset(self, episode: Episode) -> None:
         pass
@@ -24,7 +28,8 @@ class L2Planner:
     def act(self, obs: dict) -> np.ndarray:
         delta = obs["q_goal"] - obs["q"]
         n = float(np.linalg.norm(delta))
-        return obs["q"] + delta * min(1.0, self.max_step / n) if n > 0 else obs["q"].copy()
+        target = obs["q"] + delta * min(1.0, self.max_step / n) if n > 0 else obs["q"].copy()
+        return np.clip(target, self.limits[:, 0], self.limits[:, 1])
 
 
 class _Follower:

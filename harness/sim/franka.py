@@ -7,7 +7,10 @@ The wheel ships it as include fragments (``assets.xml``, ``chain.xml``,
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import mujoco
+import numpy as np
 
 from harness.sim import assets
 
@@ -28,3 +31,10 @@ def franka_spec() -> mujoco.MjSpec:
     for mesh in spec.meshes:
         mesh.file = mesh.file.replace("/franka_assets/", "/franka_assets/meshes/")
     return spec
+
+
+@lru_cache(maxsize=1)
+def arm_joint_limits() -> np.ndarray:
+    """(7, 2) joint ranges of the arm, read from the model."""
+    m = franka_spec().compile()
+    return np.array([m.joint(n).range for n in ARM_JOINTS])
