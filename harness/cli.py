@@ -38,8 +38,23 @@ def _protocol(args):
 
 
 def cmd_grasp_eval(args) -> int:
+    from pathlib import Path
+
     from harness.grasp.evaluate import evaluate_file
 
+    if (args.grasps is None) == (args.policy is None):
+        raise InputError("give either a grasp file or --policy module:factory")
+    if args.policy:
+        from harness.envs.modules import load_factory
+        from harness.envs.score import grasps_from_policy
+        from harness.sim.objects import object_names
+
+        try:
+            objects = list(object_names(args.objects))
+        except ValueError as e:
+            raise InputError(str(e)) from None
+        args.grasps = grasps_from_policy(load_factory(args.policy), objects, args.n_per_object,
+                                         Path(args.out) / "policy_grasps.npz", hand=args.hand or "shadow")
     summary = evaluate_file(args.grasps, args.out, _protocol(args), hand=args.hand,
                             workers=args.workers, stats=args.stats, progress=not args.quiet)
     keys = ("n_grasps", "n_invalid", "n_unstable", "success_rate", "success_rate_by_sigma",
@@ -83,12 +98,65 @@ def cmd_plan_eval(args) -> int:
         config = dataclasses.replace(ExecConfig(), **_params(args.param))
     except TypeError as e:
         raise InputError(f"bad --param: {e}") from None
-    s = evaluate_planner(args.planner, args.scenes, args.split, args.out, config=config, workers=args.workers,
+    if (args.planner is None) == (args.policy is None):
+        raise InputError("give either --planner or --policy")
+    s = evaluate_planner(args.planner or args.policy, args.scenes, args.split, args.out, config=config, workers=args.workers,
                          problems_per_scene=args.problems_per_scene, progress=not args.quiet)
     keys = ("n_problems", "n_invalid", "success_rate", "mean_steps", "collision_rate", "max_penetration_mm",
             "mean_path_length_rad", "final_ee_position_error_mm", "planning_time_ms_per_step")
     print(json.dumps({k: s[k] for k in keys}, indent=2))
     print(f"wrote {args.out}/plans.jsonl and {args.out}/summary.json", file=sys.stderr)
+    return 0
+
+
+def _int_list(text: str) -> list[int]:
+    try:
+        return [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise InputError(f"expected comma-separated integers, got {text!r}") from None
+
+
+def cmd_render(args) -> int:
+    from harness.sim.render import RenderError, check_gl
+
+    try:
+        check_gl()
+        if args.what == "grasps":
+            from harness.video import render_grasps
+
+            if not args.grasps:
+                raise InputError("render grasps needs a grasp file")
+            path = render_grasps(args.grasps, _int_list(args.rows), args.out, _protocol(args), hand=args.hand,
+                                 view=args.camera)
+        else:
+            from harness.video import render_plans
+
+            if not args.scenes:
+                raise InputError("render plans needs --scenes DIR")
+            try:
+                probs = [tuple(int(x) for x in p.split("/")) for p in args.problems.split(",")]
+            except ValueError:
+                raise InputError(f"--problems {args.problems!r}: expected SCENE/PROBLEM[,...], e.g. 3/0,7/2") from None
+            path = render_plans(args.scenes, probs, args.planner, args.out, view=args.camera)
+    except RenderError as e:
+        raise InputError(str(e)) from None
+    print(f"wrote {path}")
+    return 0
+
+
+def cmd_report(args) -> int:
+    from harness.report import write_report
+
+    md, page = write_report(args.dir)
+    print(f"wrote {md} and {page}")
+    return 0
+
+
+def cmd_demo(args) -> int:
+    from harness.demo import run_demo
+
+    report = run_demo(args.out, workers=args.workers, progress=not args.quiet)
+    print(json.dumps(report, indent=2))
     return 0
 
 
@@ -115,7 +183,11 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--quiet", action="store_true", help="no progress bar")
 
     e = sub.add_parser("grasp-eval", help="score a grasp file under a push protocol")
-    e.add_argument("grasps", help=".npz with qpos (N, 9+J) and object (N,)")
+    e.add_argument("grasps", nargs="?", default=None, help=".npz with qpos (N, 9+J) and object (N,)")
+    e.add_argument("--policy", default=None, metavar="MODULE:FACTORY",
+                   help="score a TensorDict module instead of a file: it answers GraspEnv observations")
+    e.add_argument("--objects", default="test", help="with --policy: train, test, all or names")
+    e.add_argument("--n-per-object", type=int, default=8, help="with --policy: grasps asked per object")
     e.add_argument("--out", required=True, help="results directory (reruns resume)")
     e.add_argument("--hand", choices=["shadow", "panda-gripper"], default=None)
     e.add_argument("--stats", default="default",
@@ -145,7 +217,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.set_defaults(fn=cmd_clutter_make)
 
     pe = sub.add_parser("plan-eval", help="score a planner by closed-loop execution")
-    pe.add_argument("--planner", required=True, help="l2, ompl, replay, or module:factory")
+    pe.add_argument("--planner", default=None, help="l2, ompl, replay, or module:factory")
+    pe.add_argument("--policy", default=None, metavar="MODULE:FACTORY",
+                    help="a TensorDict module honouring the FrankaClutterEnv keys (harness.contract)")
     pe.add_argument("--scenes", required=True, help="dataset directory from clutter-make")
     pe.add_argument("--split", default="test", help="train, test or all")
     pe.add_argument("--out", required=True, help="results directory (reruns resume)")
@@ -155,6 +229,29 @@ def build_parser() -> argparse.ArgumentParser:
     pe.add_argument("--workers", type=int, default=1)
     pe.add_argument("--quiet", action="store_true")
     pe.set_defaults(fn=cmd_plan_eval)
+
+    r = sub.add_parser("render", help="off-screen video of push tests or plan executions (MP4 or GIF)")
+    r.add_argument("what", choices=["grasps", "plans"])
+    r.add_argument("grasps", nargs="?", default=None, help="grasps: the grasp file")
+    r.add_argument("--rows", default="0", help="grasps: comma-separated row indices")
+    r.add_argument("--hand", choices=["shadow", "panda-gripper"], default=None)
+    r.add_argument("--scenes", default=None, help="plans: dataset directory")
+    r.add_argument("--problems", default="0/0", help="plans: SCENE/PROBLEM[,...]")
+    r.add_argument("--planner", default="l2", help="plans: l2, ompl, replay or module:factory")
+    r.add_argument("--camera", default="corner", choices=["front", "side", "top", "corner"])
+    r.add_argument("--out", required=True, help="video file, .mp4 or .gif")
+    protocol_args(r)
+    r.set_defaults(fn=cmd_render)
+
+    rp = sub.add_parser("report", help="Markdown + HTML report with plots from a results directory")
+    rp.add_argument("dir")
+    rp.set_defaults(fn=cmd_report)
+
+    dm = sub.add_parser("demo", help="the main job: score the shipped generators on built-in data, video, report")
+    dm.add_argument("--out", default="results/demo")
+    dm.add_argument("--workers", type=int, default=2)
+    dm.add_argument("--quiet", action="store_true")
+    dm.set_defaults(fn=cmd_demo)
 
     o = sub.add_parser("objects", help="list the built-in objects and their split")
     o.set_defaults(fn=cmd_objects)

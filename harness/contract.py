@@ -8,6 +8,14 @@ Grasp file (``.npz``)
     ``hand``    optional str: ``shadow`` (J = 24) or ``panda-gripper`` (J = 2).
     ``object_scale`` optional (N,) or scalar float: scale applied to mesh objects.
 
+TensorDict keys (``harness.envs``; batch dims first; a policy reads these and writes ``action``)
+    GraspEnv          reads  cloud (N, 6) float32 [points | normals], object_id, episode, hand
+                      writes action (9 + J,) float64, the grasp vector above
+    FrankaClutterEnv  reads  cloud (4096, 3) float32, q (7,), q_goal (7,), goal_pose (7,)
+                             [position | quaternion w x y z], history (H, 7), step (1,) int64,
+                             scene_id, problem_id
+                      writes action (7,) float64, the next joint target, inside the limits
+
 Results directory
     ``grasps.jsonl``  one row per grasp, keyed by ``index``; rows are appended as
                       they finish and rewritten in index order when a run completes.
@@ -27,6 +35,8 @@ import numpy as np
 from harness.sim.hands import HandSpec, get_hand
 from harness.sim.transforms import rot6d_error
 
+GRASP_OBS_KEYS = ("cloud", "object_id", "episode", "hand")
+ARM_OBS_KEYS = ("cloud", "q", "q_goal", "goal_pose", "history", "step")
 ROT6D_TOL = 1e-3
 LIMIT_TOL = 1e-6
 

@@ -32,15 +32,25 @@ _WORKER: dict = {}
 
 
 def resolve_planner(name: str):
-    """A built-in planner name, or ``module:factory`` returning an object with reset/act."""
+    """A built-in planner name, or ``module:factory`` returning a planner (reset/act) or a
+    TensorDict module that honours the arm contract (``harness.contract``)."""
     if name in PLANNERS:
         return make_planner(name)
     if ":" in name:
         mod, fn = name.split(":", 1)
         try:
-            return getattr(importlib.import_module(mod), fn)()
+            obj = getattr(importlib.import_module(mod), fn)()
         except (ImportError, AttributeError) as e:
             raise ValueError(f"cannot load planner {name!r}: {e}") from None
+        if hasattr(obj, "act") and hasattr(obj, "reset"):
+            return obj
+        from tensordict.nn import TensorDictModuleBase
+
+        if isinstance(obj, TensorDictModuleBase):
+            from harness.envs.modules import ModulePlanner
+
+            return ModulePlanner(obj)
+        raise ValueError(f"{name!r} returned a {type(obj).__name__}: neither a planner (reset/act) nor a TensorDict module")
     raise ValueError(f"unknown planner {name!r}; built in: {', '.join(PLANNERS)}, or module:factory")
 
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import asdict, dataclass
-from typing import Protocol
+from typing import Callable, Protocol
 
 import mujoco
 import numpy as np
@@ -129,48 +129,79 @@ class Executor:
     def ee(self) -> np.ndarray:
         return self.data.site_xpos[self.arm.ee_site].copy()
 
-    def run(self, episode: Episode, planner: Planner) -> dict:
+    # -- one episode, step by step (the TorchRL env drives these directly) --------
+
+    def start(self, episode: Episode) -> None:
         c, p = self.config, episode.problem
         self.reset(p.q_start)
-        planner.reset(episode)
-        q = self.q()
-        history = np.tile(q, (c.history, 1))
-        path_len, deepest, think = 0.0, 0.0, 0.0
-        steps, status, error = 0, "fail", None
-        if np.linalg.norm(q - p.q_goal) < c.success_tol:
-            status = "success"
-        while status != "success" and steps < c.max_steps:
-            obs = {"cloud": episode.cloud, "q": q, "q_goal": p.q_goal, "goal_pose": p.goal_pose,
-                   "history": history.copy(), "step": np.asarray(steps)}
-            t = time.perf_counter()
-            try:
-                target = check_action(planner.act(obs), self.arm.limits, c.limit_tol)
-            except InvalidAction as e:
-                status, error = "invalid", str(e)
-                break
-            finally:
-                think += time.perf_counter() - t
-            deepest = max(deepest, self.track(target))
-            steps += 1
-            q_new = self.q()
-            if not np.isfinite(q_new).all() or any(self.data.warning[w].number for w in _BAD):
-                status, error = "unstable", "MuJoCo reported a bad state during tracking"
-                break
-            path_len += float(np.linalg.norm(q_new - q))
-            q = q_new
-            history[:-1] = history[1:]
-            history[-1] = q
-            if np.linalg.norm(q - p.q_goal) < c.success_tol:
-                status = "success"
+        self.episode = episode
+        self._q = self.q()
+        self.history = np.tile(self._q, (c.history, 1))
+        self.path_len = self.deepest = self.think = 0.0
+        self.steps, self.error = 0, None
+        self.status = "running"
+        self._settle()
+
+    def _settle(self) -> None:
+        if np.linalg.norm(self._q - self.episode.problem.q_goal) < self.config.success_tol:
+            self.status = "success"
+        elif self.steps >= self.config.max_steps:
+            self.status = "fail"
+
+    def observation(self) -> dict[str, np.ndarray]:
+        p = self.episode.problem
+        return {"cloud": self.episode.cloud, "q": self._q.copy(), "q_goal": p.q_goal, "goal_pose": p.goal_pose,
+                "history": self.history.copy(), "step": np.asarray(self.steps)}
+
+    def advance(self, target: np.ndarray) -> float:
+        """Execute one validated target; return the deepest penetration (m) during it."""
+        pen = self.track(target)
+        self.deepest = max(self.deepest, pen)
+        self.steps += 1
+        q_new = self.q()
+        if not np.isfinite(q_new).all() or any(self.data.warning[w].number for w in _BAD):
+            self.status, self.error = "unstable", "MuJoCo reported a bad state during tracking"
+            return pen
+        self.path_len += float(np.linalg.norm(q_new - self._q))
+        self._q = q_new
+        self.history[:-1] = self.history[1:]
+        self.history[-1] = q_new
+        self._settle()
+        return pen
+
+    def result(self) -> dict:
+        c, p = self.config, self.episode.problem
+        status = "fail" if self.status == "running" else self.status
         return {
             "status": status,
-            "steps": steps if status == "success" else c.max_steps,
-            "steps_run": steps,
-            "collision": deepest * 1000 > c.collision_depth_mm,
-            "max_penetration_mm": round(deepest * 1000, 4),
-            "path_length_rad": round(path_len, 6),
-            "final_joint_error_rad": round(float(np.linalg.norm(q - p.q_goal)), 6),
+            "steps": self.steps if status == "success" else c.max_steps,
+            "steps_run": self.steps,
+            "collision": self.deepest * 1000 > c.collision_depth_mm,
+            "max_penetration_mm": round(self.deepest * 1000, 4),
+            "path_length_rad": round(self.path_len, 6),
+            "final_joint_error_rad": round(float(np.linalg.norm(self._q - p.q_goal)), 6),
             "final_ee_position_error_mm": round(float(np.linalg.norm(self.ee() - p.goal_pose[:3])) * 1000, 4),
-            "planning_time_ms_per_step": round(think * 1000 / max(steps, 1), 4),
-            "error": error,
+            "planning_time_ms_per_step": round(self.think * 1000 / max(self.steps, 1), 4),
+            "error": self.error,
         }
+
+    def run(self, episode: Episode, planner: Planner, on_step: Callable[["Executor"], None] | None = None) -> dict:
+        """A whole episode with ``planner``: the direct evaluator's loop.
+
+        ``on_step(self)``, if given, is called after every executed planning step (video)."""
+        self.start(episode)
+        planner.reset(episode)
+        while self.status == "running":
+            obs = self.observation()
+            t = time.perf_counter()
+            try:
+                target = check_action(planner.act(obs), self.arm.limits, self.config.limit_tol)
+            except InvalidAction as e:
+                self.status, self.error = "invalid", str(e)
+                break
+            finally:
+                self.think += time.perf_counter() - t
+            self.advance(target)
+            if on_step is not None:
+                on_step(self)
+        return self.result()

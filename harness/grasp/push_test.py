@@ -12,6 +12,8 @@ non-finite, or a speed exceeds ``protocol.max_speed``; it is never a success.
 
 from __future__ import annotations
 
+from typing import Callable
+
 import mujoco
 import numpy as np
 
@@ -21,6 +23,9 @@ from harness.sim.scene import GraspScene
 _AXES = {"x": 0, "y": 1, "z": 2}
 _BAD = [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
                          mujoco.mjtWarning.mjWARN_BADQVEL)]
+
+
+Observer = Callable[[mujoco.MjData, str, np.ndarray], None]
 
 
 class Unstable(Exception):
@@ -43,7 +48,8 @@ def _check(data: mujoco.MjData, protocol: PushProtocol, max_speed: float) -> Non
         raise Unstable(f"speed {max_speed:.1f} exceeds max_speed {protocol.max_speed} by t={data.time:.3f}s")
 
 
-def _run(scene: GraspScene, data: mujoco.MjData, n: int, protocol: PushProtocol) -> tuple[float, float]:
+def _run(scene: GraspScene, data: mujoco.MjData, n: int, protocol: PushProtocol,
+         observer: Observer | None = None, phase: str = "") -> tuple[float, float]:
     """Step n times; return the max displacement (m) and rotation (deg) from the start.
 
     Pose and speed are sampled every ``check_every`` steps; MuJoCo's warning counters
@@ -59,6 +65,8 @@ def _run(scene: GraspScene, data: mujoco.MjData, n: int, protocol: PushProtocol)
         mujoco.mj_step(m, data, k)
         done += k
         max_d = max(max_d, float(np.linalg.norm(data.xpos[b] - p0)))
+        if observer is not None:
+            observer(data, phase, data.xpos[b] - p0)
         min_dot = min(min_dot, abs(float(data.xquat[b] @ q0)))
         speed = float(np.abs(data.qvel).max(initial=0.0))
         if not speed <= protocol.max_speed:  # also true for NaN
@@ -69,8 +77,14 @@ def _run(scene: GraspScene, data: mujoco.MjData, n: int, protocol: PushProtocol)
     return max_d, float(np.degrees(2 * np.arccos(min(1.0, min_dot))))
 
 
-def push_test(scene: GraspScene, data: mujoco.MjData, grasp: np.ndarray, protocol: PushProtocol) -> dict:
-    """Run the protocol on one (validated) grasp vector. Returns the row's measured fields."""
+def push_test(scene: GraspScene, data: mujoco.MjData, grasp: np.ndarray, protocol: PushProtocol,
+              observer: Observer | None = None) -> dict:
+    """Run the protocol on one (validated) grasp vector. Returns the row's measured fields.
+
+    ``observer(data, phase, displacement)``, if given, is called every ``check_every``
+    steps with the phase ("settle" or a direction) and the object's displacement from
+    the start of that phase; it must not change ``data`` (video uses it).
+    """
     m = scene.model
     m.opt.timestep = protocol.timestep
     m.opt.gravity[:] = protocol.gravity
@@ -78,7 +92,7 @@ def push_test(scene: GraspScene, data: mujoco.MjData, grasp: np.ndarray, protoco
     row: dict = {"penetration_mm": round(scene.penetration_mm(data), 4)}
     disp, rot = {}, {}
     try:
-        settle_d, settle_r = _run(scene, data, protocol.settle_steps, protocol)
+        settle_d, settle_r = _run(scene, data, protocol.settle_steps, protocol, observer, "settle")
         row["settle_mm"] = round(settle_d * 1000, 4)
         settled = np.empty(mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS))
         mujoco.mj_getState(m, data, settled, mujoco.mjtState.mjSTATE_FULLPHYSICS)
@@ -88,7 +102,7 @@ def push_test(scene: GraspScene, data: mujoco.MjData, grasp: np.ndarray, protoco
                 mujoco.mj_setState(m, data, settled, mujoco.mjtState.mjSTATE_FULLPHYSICS)
                 mujoco.mj_forward(m, data)
             data.xfrc_applied[scene.object_body, :3] = force * direction_vector(d)
-            dd, rr = _run(scene, data, protocol.push_steps, protocol)
+            dd, rr = _run(scene, data, protocol.push_steps, protocol, observer, d)
             data.xfrc_applied[scene.object_body, :3] = 0.0
             disp[d], rot[d] = round(dd * 1000, 4), round(rr, 4)
     except Unstable as e:

@@ -1,0 +1,56 @@
+"""``harness demo``: the main job, on built-in data, with nothing downloaded.
+
+It scores the generators that ship today, the data-engine grasps on three built-in test
+objects and the ``l2`` and ``ompl`` planners on a small seeded clutter set, then renders
+one push test and one plan and writes the report. Every step resumes.
+
+    OUT/data/       grasp file, stats, clutter dataset
+    OUT/grasp/      grasp-eval results           OUT/plan_l2/, OUT/plan_ompl/   plan-eval results
+    OUT/videos/     grasp_push.mp4, plan_ompl.mp4
+    OUT/report.md, OUT/report.html
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+DEMO_OBJECTS = ["box_04", "union_03", "convex_03"]
+
+
+def run_demo(out: str | Path = "results/demo", workers: int = 2, progress: bool = True) -> dict:
+    from harness.arm.dataset import load_dataset, make_dataset
+    from harness.arm.evaluate import evaluate_planner
+    from harness.grasp.evaluate import evaluate_file
+    from harness.grasp.protocol import get_protocol
+    from harness.grasp.synth import stats_path_for, synthesize
+    from harness.report import write_report
+    from harness.video import render_grasps, render_plans
+
+    out = Path(out)
+    t0 = time.perf_counter()
+    protocol = get_protocol("scenediffuser")
+    grasps = out / "data" / "test_grasps.npz"
+    synthesize(DEMO_OBJECTS, 10, grasps, protocol=protocol, workers=workers, progress=progress)
+    g = evaluate_file(grasps, out / "grasp", protocol, workers=workers, progress=progress)
+    scenes = out / "data" / "clutter"
+    make_dataset(scenes, n_scenes=4, n_test=2, trajectories_per_scene=5, workers=workers, progress=progress)
+    plans = {p: evaluate_planner(p, scenes, "test", out / f"plan_{p}", workers=workers, progress=progress)
+             for p in ("l2", "ompl")}
+    videos = out / "videos"
+    if not (videos / "grasp_push.mp4").exists():
+        render_grasps(grasps, [0], videos / "grasp_push.mp4", protocol)
+    if not (videos / "plan_ompl.mp4").exists():
+        first = load_dataset(scenes)["split"]["test"][0]
+        render_plans(scenes, [(first, 0)], "ompl", videos / "plan_ompl.mp4")
+    md, page = write_report(out)
+    report = {
+        "grasp": {k: g[k] for k in ("n_grasps", "success_rate", "penetration_mm_mean", "diversity_rad")},
+        **{f"plan_{p}": {k: s[k] for k in ("n_problems", "success_rate", "mean_steps", "collision_rate")}
+           for p, s in plans.items()},
+        "stats": str(stats_path_for(grasps)), "report": [str(md), str(page)],
+        "seconds": round(time.perf_counter() - t0, 1),
+    }
+    (out / "demo.json").write_text(json.dumps(report, indent=2) + "\n")
+    return report

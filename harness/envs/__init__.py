@@ -1,0 +1,13 @@
+"""TorchRL environments over the two benchmarks, and the policy modules that fit them.
+
+    from harness.envs import GraspEnv, FrankaClutterEnv
+    env = FrankaClutterEnv(batch_size=(4,))
+    rollout = env.rollout(300, PlannerModule("l2"))
+"""
+
+from harness.envs.clutter_env import FrankaClutterEnv
+from harness.envs.grasp_env import STATUS, GraspEnv
+from harness.envs.modules import GraspFilePlayer, ModulePlanner, PlannerModule, load_factory
+
+__all__ = ["GraspEnv", "FrankaClutterEnv", "STATUS", "PlannerModule", "GraspFilePlayer", "ModulePlanner",
+           "load_factory"]

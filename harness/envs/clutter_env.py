@@ -1,0 +1,189 @@
+"""``FrankaClutterEnv``: the clutter benchmark as a TorchRL environment.
+
+One planning step per env step, executed by the same ``Executor`` that ``harness
+plan-eval`` uses. Episodes run through a problem list in order: the test split of a
+``clutter-make`` dataset, or, with no dataset, a few built-in scenes made on the spot.
+
+Keys (batch dims B first):
+    observation  cloud (B, 4096, 3) float32, q (B, 7), q_goal (B, 7), goal_pose (B, 7),
+                 history (B, H, 7), step (B, 1) int64, scene_id (B,) int64,
+                 problem_id (B,) int64   [pixels (B, H, W, 3) uint8 with from_pixels=True]
+    action       action (B, 7) float64: the next joint target, inside the joint limits
+    reward       (B, 1): -||q - q_goal||_2 after the step
+    done         terminated on success (||q - q_goal|| < success_tol), truncated at max_steps
+    info         collision (B, 1) bool: a contact deeper than collision_depth_mm during the
+                 step; penetration_mm (B, 1): the deepest one
+Joint-valued keys are float64, so a module sees exactly what the direct evaluator's
+planner sees.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+from torchrl.data import Bounded, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from harness.arm.dataset import load_problems, load_scene, load_trajectories, scene_ids
+from harness.arm.execute import Episode, ExecConfig, Executor, InvalidAction, check_action
+from harness.arm.problems import make_problems
+from harness.arm.scene import N_CLOUD, ArmModel, make_scene
+from harness.envs.grasp_env import done_spec
+from harness.sim.franka import arm_joint_limits
+
+F64 = torch.float64
+
+
+def builtin_episodes(n_scenes: int = 3, per_scene: int = 3, seed: int = 0) -> list[Episode]:
+    """A few scenes of the generator with IK-solved problems, for an env built with no data."""
+    out = []
+    for sid in range(n_scenes):
+        scene = make_scene(sid, seed)
+        problems, _ = make_problems(ArmModel.build(scene), per_scene, np.random.default_rng([seed, sid, 1]))
+        cloud = scene.point_cloud()
+        out += [Episode(scene, p, cloud) for p in problems]
+    return out
+
+
+def dataset_episodes(root: str | Path, split: str = "test", problems_per_scene: int | None = None) -> list[Episode]:
+    out = []
+    for sid in scene_ids(root, split):
+        scene, cloud = load_scene(root, sid)
+        paths = load_trajectories(root, sid)
+        for p in load_problems(root, sid)[:problems_per_scene]:
+            out.append(Episode(scene, p, cloud, paths[p.index] if p.index < len(paths) else None))
+    return out
+
+
+class FrankaClutterEnv(EnvBase):
+    def __init__(self, scenes: str | Path | None = None, split: str = "test", problems_per_scene: int | None = None,
+                 config: ExecConfig = ExecConfig(), batch_size=(), from_pixels: bool = False,
+                 pixels_shape: tuple[int, int] = (240, 320), camera: str = "corner", seed: int | None = 0,
+                 device="cpu"):
+        super().__init__(batch_size=torch.Size(batch_size), device=device)
+        self.config = config
+        self.episodes = (dataset_episodes(scenes, split, problems_per_scene) if scenes is not None
+                         else builtin_episodes(seed=0))
+        if not self.episodes:
+            raise ValueError("FrankaClutterEnv has no problems to run")
+        self.from_pixels, self.pixels_shape, self.camera = from_pixels, pixels_shape, camera
+        self._arms: dict[int, ArmModel] = {}
+        B, H = self.batch_size, config.history
+        lim = torch.as_tensor(arm_joint_limits(), dtype=F64)
+        obs = {
+            "cloud": Unbounded(shape=(*B, N_CLOUD, 3), dtype=torch.float32),
+            "q": Unbounded(shape=(*B, 7), dtype=F64),
+            "q_goal": Unbounded(shape=(*B, 7), dtype=F64),
+            "goal_pose": Unbounded(shape=(*B, 7), dtype=F64),
+            "history": Unbounded(shape=(*B, H, 7), dtype=F64),
+            "step": Unbounded(shape=(*B, 1), dtype=torch.int64),
+            "scene_id": Unbounded(shape=B, dtype=torch.int64),
+            "problem_id": Unbounded(shape=B, dtype=torch.int64),
+            "collision": Unbounded(shape=(*B, 1), dtype=torch.bool),
+            "penetration_mm": Unbounded(shape=(*B, 1), dtype=torch.float32),
+        }
+        if from_pixels:
+            obs["pixels"] = Bounded(0, 255, shape=(*B, *pixels_shape, 3), dtype=torch.uint8)
+        self.observation_spec = Composite(obs, shape=B)
+        self.action_spec = Bounded(lim[:, 0].expand(*B, 7), lim[:, 1].expand(*B, 7), shape=(*B, 7), dtype=F64)
+        self.reward_spec = Unbounded(shape=(*B, 1), dtype=F64)
+        self.done_spec = done_spec(B)
+        n = int(np.prod(B)) if len(B) else 1
+        self._execs: list[Executor | None] = [None] * n
+        self._eps: list[Episode | None] = [None] * n
+        self._last_pen = np.zeros(n)
+        self._set_seed(seed)
+
+    @property
+    def n_envs(self) -> int:
+        return len(self._execs)
+
+    def _set_seed(self, seed: int | None):
+        self._next = 0 if seed is None else int(seed) * self.n_envs
+        return seed
+
+    def _arm(self, episode: Episode) -> ArmModel:
+        sid = episode.scene.scene_id
+        if sid not in self._arms:
+            self._arms[sid] = ArmModel.build(episode.scene)
+        return self._arms[sid]
+
+    def _obs(self) -> TensorDict:
+        B = self.batch_size
+        rows = []
+        for ex, ep in zip(self._execs, self._eps):
+            o = ex.observation()
+            rows.append(o)
+        stack = lambda k, dt: torch.as_tensor(np.stack([r[k] for r in rows]), dtype=dt)  # noqa: E731
+        out = {
+            "cloud": stack("cloud", torch.float32).reshape(*B, N_CLOUD, 3),
+            "q": stack("q", F64).reshape(*B, 7),
+            "q_goal": stack("q_goal", F64).reshape(*B, 7),
+            "goal_pose": stack("goal_pose", F64).reshape(*B, 7),
+            "history": stack("history", F64).reshape(*B, self.config.history, 7),
+            "step": stack("step", torch.int64).reshape(*B, 1),
+            "scene_id": torch.tensor([e.scene.scene_id for e in self._eps]).reshape(B),
+            "problem_id": torch.tensor([e.problem.index for e in self._eps]).reshape(B),
+            "collision": torch.as_tensor(self._last_pen * 1000 > self.config.collision_depth_mm).reshape(*B, 1),
+            "penetration_mm": torch.as_tensor(self._last_pen * 1000, dtype=torch.float32).reshape(*B, 1),
+        }
+        if self.from_pixels:
+            out["pixels"] = torch.from_numpy(np.stack([self._render(i) for i in range(self.n_envs)])).reshape(
+                *B, *self.pixels_shape, 3)
+        return TensorDict(out, batch_size=B, device=self.device)
+
+    def _render(self, i: int) -> np.ndarray:
+        from harness.sim.render import ARM_CAMERAS, Renderer, camera
+
+        ex, ep = self._execs[i], self._eps[i]
+        with Renderer(ex.arm.model, self.pixels_shape[1], self.pixels_shape[0]) as r:
+            return r.render(ex.data, camera(ARM_CAMERAS[self.camera]),
+                            spheres=[(ep.problem.goal_pose[:3], 0.02, (0.1, 0.9, 0.2, 0.8))],
+                            text=[f"step {ex.steps}"])
+
+    def _reset(self, tensordict: TensorDict | None = None, **kwargs) -> TensorDict:
+        mask = None
+        if tensordict is not None and "_reset" in tensordict.keys():
+            mask = tensordict["_reset"].reshape(-1).cpu().numpy()
+        for i in range(self.n_envs):
+            if mask is not None and not mask[i] and self._execs[i] is not None:
+                continue
+            ep = self.episodes[self._next % len(self.episodes)]
+            self._next += 1
+            ex = Executor(self._arm(ep), self.config)
+            ex.start(ep)
+            self._execs[i], self._eps[i] = ex, ep
+            self._last_pen[i] = 0.0
+        return self._obs()
+
+    def _step(self, tensordict: TensorDict) -> TensorDict:
+        if "action" not in tensordict.keys():
+            raise KeyError("FrankaClutterEnv: the policy wrote no 'action' key (expected a (7,) joint target)")
+        a = tensordict["action"].detach().cpu().double().numpy()
+        if a.shape != (*self.batch_size, 7):
+            raise ValueError(f"FrankaClutterEnv: 'action' has shape {tuple(a.shape)}, expected {(*self.batch_size, 7)}")
+        a = a.reshape(self.n_envs, 7)
+        lim = arm_joint_limits()
+        for i, ex in enumerate(self._execs):
+            try:
+                target = check_action(a[i], lim, self.config.limit_tol)
+            except InvalidAction as e:
+                raise ValueError(f"FrankaClutterEnv: 'action' of env {i}: {e}") from None
+            self._last_pen[i] = ex.advance(target)
+        out = self._obs()
+        B = self.batch_size
+        err = np.array([np.linalg.norm(ex.q() - ep.problem.q_goal) for ex, ep in zip(self._execs, self._eps)])
+        success = np.array([ex.status == "success" for ex in self._execs])
+        trunc = np.array([ex.steps >= self.config.max_steps for ex in self._execs]) & ~success
+        out["reward"] = torch.as_tensor(-err, dtype=F64).reshape(*B, 1)
+        out["terminated"] = torch.as_tensor(success).reshape(*B, 1)
+        out["truncated"] = torch.as_tensor(trunc).reshape(*B, 1)
+        out["done"] = out["terminated"] | out["truncated"]
+        return out
+
+    def result(self, i: int = 0) -> dict:
+        """The evaluator's row for env ``i``'s current episode."""
+        return self._execs[i].result()

@@ -1,0 +1,39 @@
+"""Scoring a user's TensorDict module on the grasp benchmark.
+
+The module sees GraspEnv observations and writes grasps; those go to a grasp file,
+which ``grasp-eval`` scores with its parallel, resumable evaluator. The file is kept,
+so a rerun scores the same grasps even when the module samples.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from harness.envs.grasp_env import GraspEnv
+
+
+def grasps_from_policy(module, objects: list[str], n_per_object: int, out: str | Path, hand: str = "shadow",
+                       chunk: int = 64) -> Path:
+    out = Path(out)
+    if out.exists():
+        return out
+    episodes = [o for o in objects for _ in range(n_per_object)]
+    qpos = []
+    for start in range(0, len(episodes), chunk):
+        part = episodes[start:start + chunk]
+        env = GraspEnv(objects=part, hand=hand, batch_size=(len(part),))
+        td = module(env.reset())
+        if td is None or "action" not in td.keys():
+            raise ValueError("the policy wrote no 'action' key (expected (N, 9 + J) grasp vectors)")
+        a = td["action"]
+        if tuple(a.shape) != (len(part), env.hand.dim):
+            raise ValueError(f"the policy's 'action' has shape {tuple(a.shape)}, expected {(len(part), env.hand.dim)}")
+        qpos.append(a.detach().cpu().to(torch.float64).numpy())
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.stem + ".tmp.npz")
+    np.savez(tmp, qpos=np.concatenate(qpos), object=np.asarray(episodes, dtype=str), hand=np.asarray(hand))
+    tmp.replace(out)
+    return out

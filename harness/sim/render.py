@@ -1,0 +1,154 @@
+"""Off-screen rendering: GL back-end choice, camera presets, overlays, video files.
+
+``MUJOCO_GL`` is read by MuJoCo when it first makes a GL context. ``harness`` sets it
+at import, unless the user did: ``egl`` where a GPU driver is present, otherwise
+``osmesa``. ``check_gl`` fails with one line naming the missing system package.
+"""
+
+from __future__ import annotations
+
+import ctypes.util
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+class RenderError(RuntimeError):
+    pass
+
+
+def default_gl() -> str:
+    gpu = any(os.path.exists(p) for p in ("/dev/nvidia0", "/dev/dri/renderD128"))
+    if gpu and ctypes.util.find_library("EGL"):
+        return "egl"
+    return "osmesa"
+
+
+def check_gl() -> str:
+    """The back end in use; raises RenderError naming what to install when it is missing."""
+    gl = os.environ.get("MUJOCO_GL", "").lower() or default_gl()
+    if gl == "osmesa" and not ctypes.util.find_library("OSMesa"):
+        raise RenderError("off-screen rendering needs OSMesa: apt-get install -y libosmesa6 "
+                          "(or MUJOCO_GL=egl with a GPU driver)")
+    if gl == "egl" and not ctypes.util.find_library("EGL"):
+        raise RenderError("MUJOCO_GL=egl needs libEGL: apt-get install -y libegl1 (or use MUJOCO_GL=osmesa)")
+    return gl
+
+
+@dataclass(frozen=True)
+class CameraPreset:
+    azimuth: float
+    elevation: float
+    distance: float
+    lookat: tuple[float, float, float]
+
+
+GRASP_CAMERAS = {
+    "front": CameraPreset(90.0, -20.0, 0.45, (0.0, 0.0, 0.0)),
+    "side": CameraPreset(0.0, -20.0, 0.45, (0.0, 0.0, 0.0)),
+    "top": CameraPreset(90.0, -89.0, 0.5, (0.0, 0.0, 0.0)),
+    "corner": CameraPreset(45.0, -30.0, 0.45, (0.0, 0.0, 0.0)),
+}
+ARM_CAMERAS = {
+    "front": CameraPreset(180.0, -25.0, 2.0, (0.45, 0.0, 0.25)),
+    "side": CameraPreset(90.0, -20.0, 2.0, (0.45, 0.0, 0.25)),
+    "top": CameraPreset(180.0, -89.0, 2.2, (0.45, 0.0, 0.0)),
+    "corner": CameraPreset(135.0, -30.0, 2.0, (0.45, 0.0, 0.25)),
+}
+
+
+def camera(preset: CameraPreset, lookat=None):
+    import mujoco
+
+    cam = mujoco.MjvCamera()
+    cam.azimuth, cam.elevation, cam.distance = preset.azimuth, preset.elevation, preset.distance
+    cam.lookat[:] = preset.lookat if lookat is None else lookat
+    return cam
+
+
+class Renderer:
+    """A ``mujoco.Renderer`` that is always closed, with marker and text overlays."""
+
+    def __init__(self, model, width: int = 480, height: int = 360):
+        check_gl()
+        import mujoco
+
+        model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)
+        model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)
+        self._mujoco = mujoco
+        self._r = mujoco.Renderer(model, height, width)
+        self.width, self.height = width, height
+
+    def __enter__(self) -> "Renderer":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self._r is not None:
+            self._r.close()
+            self._r = None
+
+    def __del__(self) -> None:
+        self.close()
+
+    def _marker(self, kind, pos, size, rgba, mat=None) -> None:
+        mj = self._mujoco
+        scn = self._r.scene
+        if scn.ngeom >= scn.maxgeom:
+            return
+        g = scn.geoms[scn.ngeom]
+        mj.mjv_initGeom(g, kind, np.asarray(size, float), np.asarray(pos, float),
+                        (np.eye(3) if mat is None else mat).ravel(), np.asarray(rgba, np.float32))
+        scn.ngeom += 1
+
+    def render(self, data, cam, spheres=(), arrows=(), text: list[str] | None = None) -> np.ndarray:
+        """One RGB frame (H, W, 3) uint8. ``spheres``: (pos, radius, rgba); ``arrows``: (start, vector, rgba)."""
+        mj = self._mujoco
+        self._r.update_scene(data, cam)
+        for pos, radius, rgba in spheres:
+            self._marker(mj.mjtGeom.mjGEOM_SPHERE, pos, [radius] * 3, rgba)
+        for start, vec, rgba in arrows:
+            length = float(np.linalg.norm(vec))
+            if length < 1e-9:
+                continue
+            z = np.asarray(vec) / length
+            x = np.cross(z, [0, 0, 1.0] if abs(z[2]) < 0.9 else [1.0, 0, 0])
+            x /= np.linalg.norm(x)
+            mat = np.stack([x, np.cross(z, x), z], axis=1)
+            self._marker(mj.mjtGeom.mjGEOM_ARROW, start, [0.006, 0.006, length], rgba, mat)
+        frame = self._r.render().copy()
+        return overlay_text(frame, text) if text else frame
+
+
+def overlay_text(frame: np.ndarray, lines: list[str]) -> np.ndarray:
+    from PIL import Image, ImageDraw
+
+    img = Image.fromarray(frame)
+    draw = ImageDraw.Draw(img)
+    y = 4
+    for line in lines:
+        draw.text((6, y), line, fill=(255, 255, 255), stroke_width=2, stroke_fill=(0, 0, 0))
+        y += 14
+    return np.asarray(img)
+
+
+def write_video(path: str | Path, frames: list[np.ndarray], fps: int = 20) -> Path:
+    """MP4 (imageio-ffmpeg) or GIF, by the suffix of ``path``."""
+    import imageio.v2 as imageio
+
+    path = Path(path)
+    if not frames:
+        raise RenderError("no frames to write")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    suffix = path.suffix.lower()
+    if suffix == ".mp4":
+        imageio.mimwrite(path, frames, format="FFMPEG", fps=fps, codec="libx264", macro_block_size=1, quality=7)
+    elif suffix == ".gif":
+        imageio.mimwrite(path, frames, duration=1000 / fps, loop=0)
+    else:
+        raise RenderError(f"video file {str(path)!r}: use .mp4 or .gif")
+    return path

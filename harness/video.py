@@ -1,0 +1,84 @@
+"""Videos of push tests and plan executions, rendered off-screen.
+
+The frames are taken by observers of the evaluators' own loops (``push_test``'s
+observer, ``Executor.run``'s ``on_step``), so a video shows exactly what was scored.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from harness.sim.render import ARM_CAMERAS, GRASP_CAMERAS, Renderer, camera, write_video
+
+
+def render_grasps(grasps: str | Path, rows: list[int], out: str | Path, protocol, hand: str | None = None,
+                  view: str = "corner", size: tuple[int, int] = (320, 240), every: int = 4, fps: int = 25) -> Path:
+    """The push test of each chosen row, with the push direction and displacement overlaid."""
+    from harness.contract import InputError, load_grasp_file, validate_grasp
+    from harness.grasp.evaluate import scene_for
+    from harness.grasp.push_test import direction_vector, push_test
+    from harness.sim.hands import get_hand
+
+    gf = load_grasp_file(grasps)
+    hand_name = hand or gf.hand or "shadow"
+    frames: list[np.ndarray] = []
+    for i in rows:
+        if not 0 <= i < len(gf.qpos):
+            raise InputError(f"row {i} is not in {grasps} ({len(gf.qpos)} rows)")
+        q, obj = gf.qpos[i], gf.objects[i]
+        err = validate_grasp(get_hand(hand_name), q)
+        if err:
+            raise InputError(f"row {i}: {err}")
+        scene, data = scene_for(hand_name, obj, gf.scales[i])
+        cam = camera(GRASP_CAMERAS[view])
+        count = [0]
+        with Renderer(scene.model, *size) as r:
+            def observe(d, phase, disp):
+                count[0] += 1
+                if count[0] % every:
+                    return
+                pos = d.xpos[scene.object_body]
+                arrows = [] if phase == "settle" else [(pos, 0.08 * direction_vector(phase), (1, 0.85, 0, 1))]
+                frames.append(r.render(d, cam, arrows=arrows, text=[
+                    f"row {i}  {Path(obj).name}", f"{protocol.name}: {'settling' if phase == 'settle' else 'push ' + phase}",
+                    f"displacement {np.linalg.norm(disp) * 1000:6.1f} mm"]))
+            row = push_test(scene, data, q, protocol, observer=observe)
+            frames += [r.render(data, cam, text=[f"row {i}  {Path(obj).name}", f"status: {row['status']}",
+                                                 f"penetration {row['penetration_mm']:.1f} mm"])] * fps
+    return write_video(out, frames, fps)
+
+
+def render_plans(scenes: str | Path, problems: list[tuple[int, int]], planner_name: str, out: str | Path,
+                 config=None, view: str = "corner", size: tuple[int, int] = (320, 240), fps: int = 20) -> Path:
+    """The closed-loop execution of each chosen problem, with the goal and step count overlaid."""
+    from harness.arm.dataset import DatasetError, load_problems, load_scene, load_trajectories
+    from harness.arm.evaluate import resolve_planner
+    from harness.arm.execute import Episode, ExecConfig, Executor
+    from harness.arm.scene import ArmModel
+
+    config = config or ExecConfig()
+    planner = resolve_planner(planner_name)
+    frames: list[np.ndarray] = []
+    for sid, k in problems:
+        scene, cloud = load_scene(scenes, sid)
+        ps, paths = load_problems(scenes, sid), load_trajectories(scenes, sid)
+        if not 0 <= k < len(ps):
+            raise DatasetError(f"scene {sid} has no problem {k} ({len(ps)} problems)")
+        p = ps[k]
+        ex = Executor(ArmModel.build(scene), config)
+        cam = camera(ARM_CAMERAS[view])
+        goal = [(p.goal_pose[:3], 0.025, (0.1, 0.9, 0.2, 0.7))]
+        with Renderer(ex.arm.model, *size) as r:
+            def shoot(e, extra=""):
+                err = np.linalg.norm(e.q() - p.q_goal)
+                frames.append(r.render(e.data, cam, spheres=goal, text=[
+                    f"scene {sid} problem {k}  {planner_name}", f"step {e.steps}/{config.max_steps}",
+                    f"|q - q_goal| = {err:.3f} rad {extra}"]))
+            ex.start(Episode(scene, p, cloud))
+            shoot(ex)
+            row = ex.run(Episode(scene, p, cloud, paths[k] if k < len(paths) else None), planner, on_step=shoot)
+            for _ in range(fps):
+                shoot(ex, f"[{row['status']}{', collision' if row['collision'] else ''}]")
+    return write_video(out, frames, fps)

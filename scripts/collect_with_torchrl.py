@@ -1,0 +1,57 @@
+"""Plug a policy into a TorchRL collector and log the benchmark's metrics.
+
+    python scripts/collect_with_torchrl.py [--frames 600] [--workers 2] [--log-dir results/torchrl]
+
+Runs ``PlannerModule("l2")`` on ``FrankaClutterEnv`` through ``MultiSyncCollector`` (or
+``Collector`` with --workers 1), and logs success rate, collision rate and mean reward per
+batch with TorchRL's ``CSVLogger``. Swap in any TensorDict module that honours the keys of
+``harness.contract``.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from torchrl.collectors import Collector, MultiSyncCollector
+from torchrl.record.loggers import CSVLogger
+
+from harness.envs import FrankaClutterEnv, PlannerModule
+
+
+def make_env():
+    return FrankaClutterEnv()
+
+
+def make_policy():
+    return PlannerModule("l2")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--frames", type=int, default=600)
+    ap.add_argument("--frames-per-batch", type=int, default=200)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--log-dir", default="results/torchrl")
+    args = ap.parse_args()
+    logger = CSVLogger("clutter_l2", log_dir=args.log_dir)
+    kw = dict(frames_per_batch=args.frames_per_batch, total_frames=args.frames)
+    collector = (Collector(make_env, make_policy(), **kw) if args.workers <= 1
+                 else MultiSyncCollector([make_env] * args.workers, make_policy(), **kw))
+    for i, batch in enumerate(collector):
+        nxt = batch["next"]
+        ended = nxt["done"].squeeze(-1)
+        n_ended = int(ended.sum())
+        success = float(nxt["terminated"].squeeze(-1)[ended].float().mean()) if n_ended else float("nan")
+        collisions = float(nxt["collision"].float().mean())
+        reward = float(nxt["reward"].mean())
+        for name, value in (("episodes_ended", n_ended), ("success_rate", success),
+                            ("collision_step_rate", collisions), ("mean_reward", reward)):
+            logger.log_scalar(name, value, step=i)
+        print(f"batch {i}: {n_ended} episodes ended, success {success:.2f}, "
+              f"collision steps {collisions:.3f}, mean reward {reward:.3f}")
+    collector.shutdown()
+    print(f"logged to {logger.log_dir}")
+
+
+if __name__ == "__main__":
+    main()
