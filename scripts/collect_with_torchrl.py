@@ -35,8 +35,10 @@ def main() -> None:
     args = ap.parse_args()
     logger = CSVLogger("clutter_l2", log_dir=args.log_dir)
     kw = dict(frames_per_batch=args.frames_per_batch, total_frames=args.frames)
+    # Workers build the policy from the factory: handing TorchRL 0.15 a module here makes
+    # it start a weight-sync scheme that deadlocks at interpreter exit.
     collector = (Collector(make_env, make_policy(), **kw) if args.workers <= 1
-                 else MultiSyncCollector([make_env] * args.workers, make_policy(), **kw))
+                 else MultiSyncCollector([make_env] * args.workers, policy_factory=make_policy, **kw))
     for i, batch in enumerate(collector):
         nxt = batch["next"]
         ended = nxt["done"].squeeze(-1)

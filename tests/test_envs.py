@@ -1,0 +1,169 @@
+import json
+import numpy as np
+import pytest
+import torch
+from tensordict.nn import TensorDictModuleBase
+from torchrl.envs import ParallelEnv, SerialEnv
+from torchrl.envs.utils import check_env_specs
+
+from harness.arm.dataset import make_dataset
+from harness.arm.evaluate import evaluate_planner
+from harness.envs import FrankaClutterEnv, GraspEnv, GraspFilePlayer, PlannerModule
+from harness.grasp.evaluate import evaluate_file
+from harness.grasp.protocol import DIRECTIONS, get_protocol
+
+
+def grasp_env(**kw):
+    return GraspEnv(objects=["box_00", "union_03"], **kw)
+
+
+def clutter_env(**kw):
+    return FrankaClutterEnv(**kw)
+
+
+def l2_module():
+    return PlannerModule("l2")
+
+
+@pytest.fixture(scope="module")
+def clutter(tmp_path_factory):
+    root = tmp_path_factory.mktemp("envclutter") / "ds"
+    make_dataset(root, n_scenes=2, n_test=1, trajectories_per_scene=2, workers=1, progress=False)
+    return root
+
+
+@pytest.mark.parametrize("batch", [(), (2,)])
+def test_specs_pass_check_env_specs(batch, clutter):
+    check_env_specs(grasp_env(batch_size=batch))
+    check_env_specs(FrankaClutterEnv(scenes=clutter, split="all", batch_size=batch))
+
+
+def test_specs_pass_under_parallel_and_serial_env():
+    check_env_specs(ParallelEnv(2, grasp_env))
+    check_env_specs(ParallelEnv(2, clutter_env))
+    check_env_specs(SerialEnv(2, grasp_env))
+
+
+def test_grasp_env_gives_the_evaluators_numbers(known_good, tmp_path):
+    s = evaluate_file(known_good, tmp_path / "direct", get_protocol("scenediffuser"), progress=False)
+    rows = [json.loads(x) for x in (tmp_path / "direct" / "grasps.jsonl").read_text().splitlines()]
+    player = GraspFilePlayer(known_good)
+    env = GraspEnv(objects=player.objects, batch_size=(len(rows),))
+    td = env.rollout(1, player)
+    nxt = td["next"][:, 0]
+    assert nxt["reward"].squeeze(-1).tolist() == [float(r["status"] == "success") for r in rows]
+    assert nxt["reward"].sum().item() == s["n_success"]
+    assert np.allclose(nxt["penetration_mm"].squeeze(-1).numpy(), [r["penetration_mm"] for r in rows], atol=1e-4)
+    disp = np.array([[r["displacement_mm"][d] for d in DIRECTIONS] for r in rows])
+    assert np.allclose(nxt["displacement_mm"].numpy(), disp, atol=1e-3)
+
+
+def test_clutter_env_gives_the_evaluators_numbers(clutter, tmp_path):
+    evaluate_planner("l2", clutter, "all", tmp_path / "direct", progress=False)
+    rows = [json.loads(x) for x in (tmp_path / "direct" / "plans.jsonl").read_text().splitlines()]
+    env = FrankaClutterEnv(scenes=clutter, split="all")
+    policy = PlannerModule("l2", scenes=clutter)
+    drop = ("planning_time_ms_per_step",)
+    for row in rows:
+        env.rollout(400, policy)  # stops at the episode's end
+        got = env.result(0)
+        assert {k: v for k, v in got.items() if k not in drop} == \
+            {k: v for k, v in row.items() if k in got and k not in drop}
+
+
+def test_plan_eval_scores_a_tensordict_module_like_the_builtin(clutter, tmp_path):
+    a = evaluate_planner("l2", clutter, "all", tmp_path / "a", progress=False)
+    b = evaluate_planner("test_envs:l2_module", clutter, "all", tmp_path / "b", progress=False)
+    drop = ("planner", "planning_time_ms_per_step")
+    assert {k: v for k, v in a.items() if k not in drop} == {k: v for k, v in b.items() if k not in drop}
+
+
+def test_collectors_run_both_envs():
+    from torchrl.collectors import Collector, MultiSyncCollector
+
+    c = Collector(clutter_env, l2_module(), frames_per_batch=20, total_frames=40)
+    batches = [b for b in c]
+    c.shutdown()
+    assert len(batches) == 2 and batches[0]["next", "reward"].numel() == 20
+    # policy_factory, not a module: a module policy makes TorchRL 0.15 start a weight-sync
+    # scheme whose __del__ deadlocks at interpreter exit.
+    m = MultiSyncCollector([grasp_env, grasp_env], policy_factory=zero_grasp_player, frames_per_batch=4,
+                           total_frames=4)
+    got = [b for b in m]
+    m.shutdown()
+    assert got and got[0]["next", "status"].numel() == 4
+
+
+def zero_grasp_player():
+    import tempfile
+
+    path = tempfile.mkdtemp() + "/g.npz"
+    q = np.zeros((2, 33))
+    q[:, 3:9] = [1, 0, 0, 0, 1, 0]
+    q[:, 2] = 0.3
+    np.savez(path, qpos=q, object=np.array(["box_00", "union_03"]), hand=np.asarray("shadow"))
+    return GraspFilePlayer(path)
+
+
+def test_pixels_have_the_size_are_not_blank_and_change():
+    env = FrankaClutterEnv(from_pixels=True, pixels_shape=(120, 160))
+    td = env.rollout(3, l2_module())
+    px = td["pixels"]
+    assert px.shape[-3:] == (120, 160, 3) and px.dtype == torch.uint8
+    assert px[0].float().std() > 5
+    assert (px[0].int() - td["next", "pixels"][-1].int()).abs().sum() > 0
+    g = grasp_env(from_pixels=True, pixels_shape=(96, 128)).reset()
+    assert g["pixels"].shape == (96, 128, 3) and g["pixels"].float().std() > 5
+
+
+class WrongKey(TensorDictModuleBase):
+    in_keys, out_keys = ["q"], ["actions"]
+
+    def forward(self, td):
+        td["actions"] = td["q"].clone()
+        return td
+
+
+class WrongShape(TensorDictModuleBase):
+    in_keys, out_keys = ["q"], ["action"]
+
+    def forward(self, td):
+        td["action"] = torch.zeros(*td.batch_size, 9, dtype=torch.float64)
+        return td
+
+
+def test_a_policy_with_wrong_keys_or_shapes_gets_an_error_naming_the_key():
+    env = clutter_env()
+    with pytest.raises(KeyError, match="'action'"):
+        env.rollout(2, WrongKey())
+    with pytest.raises(ValueError, match="'action' has shape"):
+        env.rollout(2, WrongShape())
+    with pytest.raises(ValueError, match="'action' has shape"):
+        grasp_env().rollout(1, WrongShape())
+
+
+def test_video_recorder_and_csv_logger_record_episodes(tmp_path):
+    from torchrl.envs import TransformedEnv
+    from torchrl.record import VideoRecorder
+    from torchrl.record.loggers import CSVLogger
+
+    logger = CSVLogger("demo", log_dir=str(tmp_path))
+    env = TransformedEnv(FrankaClutterEnv(from_pixels=True, pixels_shape=(96, 128)),
+                         VideoRecorder(logger, tag="plan", in_keys=["pixels"]))
+    env.rollout(4, l2_module())
+    env.transform.dump()
+    logger.log_scalar("success", 1.0)
+    files = [p for p in tmp_path.rglob("*") if p.is_file()]
+    assert any("plan" in p.name for p in files)
+
+
+def test_demo_writes_its_files(tmp_path):
+    from harness.demo import run_demo
+
+    report = run_demo(tmp_path / "demo", workers=1, progress=False)
+    for f in ("grasp/summary.json", "plan_l2/summary.json", "plan_ompl/summary.json", "videos/grasp_push.mp4",
+              "videos/plan_ompl.mp4", "report.md", "report.html"):
+        assert (tmp_path / "demo" / f).stat().st_size > 0, f
+    assert report["grasp"]["success_rate"] == 1.0
+    html = (tmp_path / "demo" / "report.html").read_text()
+    assert html.count("data:image/png;base64") >= 5
