@@ -167,3 +167,42 @@ def test_demo_writes_its_files(tmp_path):
     assert report["grasp"]["success_rate"] == 1.0
     html = (tmp_path / "demo" / "report.html").read_text()
     assert html.count("data:image/png;base64") >= 5
+
+
+class FarAwayGrasps(TensorDictModuleBase):
+    """A user's grasp policy: the open hand 30 cm above every object."""
+
+    in_keys, out_keys = ["cloud"], ["action"]
+
+    def forward(self, td):
+        a = torch.zeros(*td.batch_size, 33, dtype=torch.float64)
+        a[..., 2] = 0.3
+        a[..., 3:9] = torch.tensor([1.0, 0, 0, 0, 1, 0], dtype=torch.float64)
+        td["action"] = a
+        return td
+
+
+def far_away_grasps():
+    return FarAwayGrasps()
+
+
+def test_grasp_eval_scores_a_users_module(tmp_path, capsys):
+    from harness.cli import main
+
+    out = tmp_path / "mine"
+    assert main(["grasp-eval", "--policy", "test_envs:far_away_grasps", "--objects", "box_00,union_03",
+                 "--n-per-object", "2", "--out", str(out), "--quiet"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["n_grasps"] == 4 and s["n_invalid"] == 0 and s["success_rate"] == 0.0
+    assert (out / "policy_grasps.npz").exists()
+
+
+def test_missing_gl_library_is_named(monkeypatch):
+    import ctypes.util
+
+    from harness.sim import render
+
+    monkeypatch.setenv("MUJOCO_GL", "osmesa")
+    monkeypatch.setattr(ctypes.util, "find_library", lambda name: None)
+    with pytest.raises(render.RenderError, match="apt-get install -y libosmesa6"):
+        render.check_gl()
