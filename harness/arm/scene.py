@@ -40,8 +40,12 @@ class Obstacle:
         return float(np.hypot(s[0], s[1])) if self.kind == "box" else float(s[0])
 
     @property
+    def half_height(self) -> float:
+        return float(self.size[{"sphere": 0, "cylinder": 1, "box": 2}[self.kind]])
+
+    @property
     def top(self) -> float:
-        return self.pos[2] + (self.size[0] if self.kind == "sphere" else self.size[-1] if self.kind == "cylinder" else self.size[2])
+        return self.pos[2] + self.half_height
 
     def trimesh(self) -> trimesh.Trimesh:
         s = self.size
@@ -134,10 +138,9 @@ class ClutterScene:
         ty = rng.uniform(c.region_y[0] - 0.15, c.region_y[1] + 0.15, n_table)
         table = np.stack([tx, ty, np.zeros(n_table)], 1)
         mesh = trimesh.util.concatenate([o.trimesh() for o in self.obstacles])
-        pts, _ = trimesh.sample.sample_surface(mesh, n - n_table, seed=rng)
-        above = pts[:, 2] > 1e-6  # points on the bottom faces lie on the table; lift none
-        pts = np.where(above[:, None], pts, pts)
-        return np.concatenate([table, pts]).astype(np.float32)
+        pts, _ = trimesh.sample.sample_surface(mesh, 2 * (n - n_table), seed=rng)
+        visible = pts[pts[:, 2] > 1e-4]  # bottom faces rest on the table, out of sight
+        return np.concatenate([table, visible[: n - n_table]]).astype(np.float32)
 
 
 def _tuples(v):
@@ -156,17 +159,11 @@ def make_scene(scene_id: int, seed: int = 0, config: SceneConfig = SceneConfig()
     while len(placed) < n and tries < config.max_tries:
         tries += 1
         kind = ("box", "cylinder", "sphere")[int(rng.integers(3))]
-        if kind == "box":
-            size = tuple(round(u(r), 4) for r in config.box_half)
-            z = size[2]
-        elif kind == "cylinder":
-            size = tuple(round(u(r), 4) for r in config.cylinder)
-            z = size[1]
-        else:
-            size = (round(u(config.sphere_radius), 4),)
-            z = size[0]
+        ranges = {"box": config.box_half, "cylinder": config.cylinder, "sphere": (config.sphere_radius,)}[kind]
+        size = tuple(round(u(r), 4) for r in ranges)
         x, y = round(u(config.region_x), 4), round(u(config.region_y), 4)
-        cand = Obstacle(kind, size, (x, y, z), round(u((-np.pi, np.pi)), 4))
+        cand = Obstacle(kind, size, (x, y, 0.0), round(u((-np.pi, np.pi)), 4))
+        cand = Obstacle(kind, size, (x, y, cand.half_height), cand.yaw)  # resting on the table
         if np.hypot(x, y) - cand.footprint < config.base_clearance:
             continue
         if any(np.hypot(x - o.pos[0], y - o.pos[1]) < cand.footprint + o.footprint + config.min_gap for o in placed):
