@@ -65,6 +65,11 @@ class InvalidAction(Exception):
     pass
 
 
+def _finite(x: float, digits: int = 4) -> float | None:
+    """Rounded, or None where an unstable episode left a non-finite value (rows are strict JSON)."""
+    return round(x, digits) if np.isfinite(x) else None
+
+
 def check_action(target, limits: np.ndarray, tol: float) -> np.ndarray:
     a = np.asarray(target, dtype=float)
     if a.shape != (7,):
@@ -180,7 +185,7 @@ class Executor:
             "max_penetration_mm": round(self.deepest * 1000, 4),
             "path_length_rad": round(self.path_len, 6),
             "final_joint_error_rad": round(float(np.linalg.norm(self._q - p.q_goal)), 6),
-            "final_ee_position_error_mm": round(float(np.linalg.norm(self.ee() - p.goal_pose[:3])) * 1000, 4),
+            "final_ee_position_error_mm": _finite(float(np.linalg.norm(self.ee() - p.goal_pose[:3])) * 1000),
             "planning_time_ms_per_step": round(self.think * 1000 / max(self.steps, 1), 4),
             "error": self.error,
         }
