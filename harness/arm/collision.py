@@ -11,16 +11,16 @@ import mujoco
 import numpy as np
 
 from harness.arm.scene import ArmModel
+from harness.sim.franka import FINGERS_OPEN
 
 
 class CollisionChecker:
-    def __init__(self, arm: ArmModel, tol: float = 0.0, fingers: float = 0.04):
+    def __init__(self, arm: ArmModel, tol: float = 0.0, fingers: float = FINGERS_OPEN):
         self.arm, self.tol = arm, tol
         m = arm.model
         self.data = mujoco.MjData(m)
         self.data.qpos[:] = m.qpos0
-        finger_q = [m.jnt_qposadr[m.actuator_trnid[a, 0]] for a in arm.finger_act]
-        self.data.qpos[finger_q] = fingers
+        self.data.qpos[arm.finger_qpos] = fingers
         self.is_arm = np.zeros(m.ngeom, bool)
         self.is_arm[arm.arm_geoms] = True
 

@@ -25,6 +25,7 @@ import numpy as np
 
 from harness.arm.problems import Problem
 from harness.arm.scene import ArmModel, ClutterScene
+from harness.sim.franka import FINGERS_OPEN
 
 _BAD = [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
                          mujoco.mjtWarning.mjWARN_BADQVEL)]
@@ -39,7 +40,7 @@ class ExecConfig:
     check_every: int = 5  # physics steps between contact checks
     collision_depth_mm: float = 1.0
     limit_tol: float = 1e-6
-    fingers: float = 0.04
+    fingers: float = FINGERS_OPEN
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -90,9 +91,8 @@ class Executor:
         self.arm, self.config = arm, config
         m = arm.model
         self.data = mujoco.MjData(m)
-        self.finger_q = np.array([m.jnt_qposadr[m.actuator_trnid[a, 0]] for a in arm.finger_act])
         moving = np.zeros(m.ngeom, bool)
-        moving[[g for g in arm.arm_geoms if m.body_weldid[m.geom_bodyid[g]] != 0]] = True
+        moving[arm.moving_geoms] = True
         obstacle = np.zeros(m.ngeom, bool)
         obstacle[arm.obstacle_geoms] = True
         self.moving, self.obstacle = moving, obstacle
@@ -101,7 +101,7 @@ class Executor:
         m, d, arm = self.arm.model, self.data, self.arm
         mujoco.mj_resetData(m, d)
         d.qpos[arm.arm_qpos] = q
-        d.qpos[self.finger_q] = self.config.fingers
+        d.qpos[arm.finger_qpos] = self.config.fingers
         d.ctrl[arm.arm_act] = q
         d.ctrl[arm.finger_act] = self.config.fingers
         mujoco.mj_forward(m, d)

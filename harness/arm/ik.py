@@ -20,12 +20,11 @@ import numpy as np
 
 from harness.arm.collision import CollisionChecker
 from harness.arm.scene import ArmModel
-from harness.sim.franka import EE_SITE
+from harness.sim.franka import EE_SITE, FINGERS_OPEN
 
 # The ready pose. This model's link-6 frame is turned a quarter turn from Franka's own
 # description, so joint 6 reads 0 where the datasheet's ready pose has pi/2.
 HOME = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 0.0, 0.785])
-FINGERS_OPEN = 0.04
 
 
 @dataclass(frozen=True)
@@ -67,12 +66,11 @@ class GoalIK:
         self.cfg = mink.Configuration(m)
         self.frame = mink.FrameTask(EE_SITE, "site", position_cost=1.0, orientation_cost=1.0, lm_damping=1e-6)
         self.posture = mink.PostureTask(m, cost=config.posture_cost)
-        moving = [g for g in arm.arm_geoms if m.body_weldid[m.geom_bodyid[g]] != 0]
         self.limits = [
             mink.ConfigurationLimit(m),
             mink.VelocityLimit(m, {m.joint(j).name: config.max_joint_speed for j in range(m.njnt)}),
             mink.CollisionAvoidanceLimit(
-                m, [(moving, list(arm.obstacle_geoms))],
+                m, [(list(arm.moving_geoms), list(arm.obstacle_geoms))],
                 minimum_distance_from_collisions=config.min_obstacle_distance,
                 collision_detection_distance=config.detection_distance),
         ]
@@ -81,7 +79,7 @@ class GoalIK:
     def _full(self, q7: np.ndarray) -> np.ndarray:
         q = self.arm.model.qpos0.copy()
         q[self.arm.arm_qpos] = q7
-        q[[a for a in range(len(q)) if a not in set(self.arm.arm_qpos)]] = FINGERS_OPEN
+        q[self.arm.finger_qpos] = FINGERS_OPEN
         return q
 
     def solve_from(self, pos: np.ndarray, quat: np.ndarray, q_init: np.ndarray) -> IKResult:

@@ -190,8 +190,10 @@ class ArmModel:
     arm_dof: np.ndarray
     arm_act: np.ndarray
     finger_act: np.ndarray
+    finger_qpos: np.ndarray
     limits: np.ndarray  # (7, 2)
     arm_geoms: np.ndarray
+    moving_geoms: np.ndarray  # arm geoms that move (link 0 is welded to the world)
     obstacle_geoms: np.ndarray  # table first
     ee_site: int
 
@@ -205,6 +207,8 @@ class ArmModel:
         world = {g for g in range(m.ngeom) if m.geom_bodyid[g] == 0}
         arm = [g for g in range(m.ngeom) if m.geom_bodyid[g] != 0 and (m.geom_contype[g] or m.geom_conaffinity[g])]
         obstacles = sorted(world)
+        finger_qpos = [m.jnt_qposadr[m.actuator_trnid[a, 0]] for a in fingers]
+        moving = [g for g in arm if m.body_weldid[m.geom_bodyid[g]] != 0]
         return cls(scene, m, m.jnt_qposadr[jids].copy(), m.jnt_dofadr[jids].copy(), np.array(acts),
-                   np.array(fingers), m.jnt_range[jids].copy(), np.array(arm), np.array(obstacles),
-                   m.site("end_effector").id)
+                   np.array(fingers), np.array(finger_qpos), m.jnt_range[jids].copy(), np.array(arm),
+                   np.array(moving), np.array(obstacles), m.site("end_effector").id)

@@ -15,7 +15,7 @@ import numpy as np
 from harness.sim import assets
 
 ARM_JOINTS = tuple(f"robot:panda0_joint{i}" for i in range(1, 8))
-FINGER_JOINTS = ("robot:panda0_finger_joint1", "robot:panda0_finger_joint2")
+FINGERS_OPEN = 0.04  # m per finger slide: the gripper held open
 EE_SITE = "end_effector"
 
 
