@@ -6,9 +6,17 @@ import json
 import os
 from pathlib import Path
 
+import numpy as np
+
 
 class ResumeMismatch(Exception):
     pass
+
+
+def mean_or_none(xs) -> float | None:
+    """The mean of the values that are not None, or None when there are none."""
+    xs = [x for x in xs if x is not None]
+    return float(np.mean(xs)) if xs else None
 
 
 def _dump(obj) -> str:

@@ -76,8 +76,6 @@ def render_plans(scenes: str | Path, problems: list[tuple[int, int]], planner_na
                 frames.append(r.render(e.data, cam, spheres=goal, text=[
                     f"scene {sid} problem {k}  {planner_name}", f"step {e.steps}/{config.max_steps}",
                     f"|q - q_goal| = {err:.3f} rad {extra}"]))
-            ex.start(Episode(scene, p, cloud))
-            shoot(ex)
             row = ex.run(Episode(scene, p, cloud, paths[k] if k < len(paths) else None), planner, on_step=shoot)
             for _ in range(fps):
                 shoot(ex, f"[{row['status']}{', collision' if row['collision'] else ''}]")

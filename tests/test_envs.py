@@ -8,6 +8,7 @@ from torchrl.envs.utils import check_env_specs
 
 from harness.arm.dataset import make_dataset
 from harness.arm.evaluate import evaluate_planner
+from harness.contract import ARM_OBS_KEYS, GRASP_OBS_KEYS
 from harness.envs import FrankaClutterEnv, GraspEnv, GraspFilePlayer, PlannerModule
 from harness.grasp.evaluate import evaluate_file
 from harness.grasp.protocol import DIRECTIONS, get_protocol
@@ -36,6 +37,12 @@ def clutter(tmp_path_factory):
 def test_specs_pass_check_env_specs(batch, clutter):
     check_env_specs(grasp_env(batch_size=batch))
     check_env_specs(FrankaClutterEnv(scenes=clutter, split="all", batch_size=batch))
+
+
+def test_observation_specs_hold_the_contracts_keys():
+    for env, keys in ((grasp_env(), GRASP_OBS_KEYS), (clutter_env(), ARM_OBS_KEYS)):
+        missing = set(keys) - set(env.observation_spec.keys())
+        assert not missing, f"{type(env).__name__} lacks {missing}"
 
 
 def test_specs_pass_under_parallel_and_serial_env():

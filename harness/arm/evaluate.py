@@ -19,14 +19,13 @@ import importlib
 import sys
 from pathlib import Path
 
-import numpy as np
 from tqdm import tqdm
 
 from harness.arm.dataset import DatasetError, load_dataset, load_problems, load_scene, load_trajectories, scene_ids
 from harness.arm.execute import Episode, ExecConfig, Executor
 from harness.arm.planners import PLANNERS, make_planner
 from harness.arm.scene import ArmModel
-from harness.results import ResultStore, write_json
+from harness.results import ResultStore, mean_or_none, write_json
 
 _WORKER: dict = {}
 
@@ -74,11 +73,6 @@ def _episode_task(args) -> dict:
     return row
 
 
-def _mean(xs):
-    xs = [x for x in xs if x is not None]
-    return float(np.mean(xs)) if xs else None
-
-
 def summarize(rows: list[dict], config: ExecConfig) -> dict:
     n = len(rows)
     ok = [r for r in rows if r["status"] == "success"]
@@ -90,7 +84,7 @@ def summarize(rows: list[dict], config: ExecConfig) -> dict:
             "n_problems": len(rs),
             "success_rate": sum(r["status"] == "success" for r in rs) / len(rs),
             "collision_rate": sum(bool(r.get("collision")) for r in rs) / len(rs),
-            "mean_steps": _mean(r.get("steps", config.max_steps) if r["status"] != "invalid" else config.max_steps for r in rs),
+            "mean_steps": mean_or_none(r.get("steps", config.max_steps) if r["status"] != "invalid" else config.max_steps for r in rs),
         }
     return {
         "n_problems": n,
@@ -98,14 +92,14 @@ def summarize(rows: list[dict], config: ExecConfig) -> dict:
         "n_unstable": sum(r["status"] == "unstable" for r in rows),
         "success_rate": len(ok) / n if n else None,
         "success_without_collision_rate": sum(not r["collision"] for r in ok) / n if n else None,
-        "mean_steps": _mean(r["steps"] if r["status"] == "success" else config.max_steps for r in rows),
+        "mean_steps": mean_or_none(r["steps"] if r["status"] == "success" else config.max_steps for r in rows),
         "collision_rate": sum(bool(r.get("collision")) for r in rows) / n if n else None,
         "max_penetration_mm": max((r["max_penetration_mm"] for r in moved), default=None),
-        "mean_penetration_mm": _mean(r["max_penetration_mm"] for r in moved),
-        "mean_path_length_rad": _mean(r["path_length_rad"] for r in moved),
-        "mean_path_length_rad_success": _mean(r["path_length_rad"] for r in ok),
-        "final_ee_position_error_mm": _mean(r["final_ee_position_error_mm"] for r in moved),
-        "planning_time_ms_per_step": _mean(r["planning_time_ms_per_step"] for r in moved),
+        "mean_penetration_mm": mean_or_none(r["max_penetration_mm"] for r in moved),
+        "mean_path_length_rad": mean_or_none(r["path_length_rad"] for r in moved),
+        "mean_path_length_rad_success": mean_or_none(r["path_length_rad"] for r in ok),
+        "final_ee_position_error_mm": mean_or_none(r["final_ee_position_error_mm"] for r in moved),
+        "planning_time_ms_per_step": mean_or_none(r["planning_time_ms_per_step"] for r in moved),
         "per_scene": per_scene,
     }
 

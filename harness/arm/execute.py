@@ -26,9 +26,8 @@ import numpy as np
 from harness.arm.problems import Problem
 from harness.arm.scene import ArmModel, ClutterScene
 from harness.sim.franka import FINGERS_OPEN
+from harness.sim.stability import bad_state_warning
 
-_BAD = [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
-                         mujoco.mjtWarning.mjWARN_BADQVEL)]
 
 
 @dataclass(frozen=True)
@@ -164,7 +163,7 @@ class Executor:
         self.deepest = max(self.deepest, pen)
         self.steps += 1
         q_new = self.q()
-        if not np.isfinite(q_new).all() or any(self.data.warning[w].number for w in _BAD):
+        if not np.isfinite(q_new).all() or bad_state_warning(self.data) is not None:
             self.status, self.error = "unstable", "MuJoCo reported a bad state during tracking"
             return pen
         self.path_len += float(np.linalg.norm(q_new - self._q))
@@ -193,9 +192,12 @@ class Executor:
     def run(self, episode: Episode, planner: Planner, on_step: Callable[["Executor"], None] | None = None) -> dict:
         """A whole episode with ``planner``: the direct evaluator's loop.
 
-        ``on_step(self)``, if given, is called after every executed planning step (video)."""
+        ``on_step(self)``, if given, is called once at the start and after every executed
+        planning step (video)."""
         self.start(episode)
         planner.reset(episode)
+        if on_step is not None:
+            on_step(self)
         while self.status == "running":
             obs = self.observation()
             t = time.perf_counter()

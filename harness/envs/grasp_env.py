@@ -17,6 +17,7 @@ Keys (batch dims B first):
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import torch
 from tensordict import NonTensorData, TensorDict
@@ -116,8 +117,6 @@ class GraspEnv(EnvBase):
                 scene.set_grasp(data, q[i])
             else:
                 data.mocap_pos[:] = 10.0  # hand out of view
-                import mujoco
-
                 mujoco.mj_forward(scene.model, data)
             with Renderer(scene.model, self.pixels_shape[1], self.pixels_shape[0]) as r:
                 frames.append(r.render(data, camera(GRASP_CAMERAS[self.camera])))

@@ -15,10 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-
-def _mean(xs) -> float | None:
-    xs = [x for x in xs if x is not None]
-    return float(np.mean(xs)) if xs else None
+from harness.results import mean_or_none
 
 
 def _diversity(rows: list[dict]) -> float | None:
@@ -42,7 +39,7 @@ def summarize(rows: list[dict], has_stats: bool) -> dict:
             "n_grasps": len(rs),
             "n_success": len(ok),
             "success_rate": len(ok) / len(rs),
-            "penetration_mm_mean": _mean(r.get("penetration_mm") for r in rs),
+            "penetration_mm_mean": mean_or_none(r.get("penetration_mm") for r in rs),
             "diversity_rad": _diversity(rs),
         }
     by_sigma: dict[str, float | None] = {}
@@ -60,8 +57,8 @@ def summarize(rows: list[dict], has_stats: bool) -> dict:
         "n_success": len(succ),
         "success_rate": len(succ) / n if n else None,
         "success_rate_by_sigma": by_sigma,
-        "diversity_rad": _mean(divs),
-        "penetration_mm_mean": _mean(r.get("penetration_mm") for r in evaluated),
-        "penetration_mm_mean_success": _mean(r.get("penetration_mm") for r in succ),
+        "diversity_rad": mean_or_none(divs),
+        "penetration_mm_mean": mean_or_none(r.get("penetration_mm") for r in evaluated),
+        "penetration_mm_mean_success": mean_or_none(r.get("penetration_mm") for r in succ),
         "per_object": per_object,
     }

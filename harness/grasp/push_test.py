@@ -19,10 +19,9 @@ import numpy as np
 
 from harness.grasp.protocol import PushProtocol
 from harness.sim.scene import GraspScene
+from harness.sim.stability import bad_state_warning
 
 _AXES = {"x": 0, "y": 1, "z": 2}
-_BAD = [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
-                         mujoco.mjtWarning.mjWARN_BADQVEL)]
 
 
 Observer = Callable[[mujoco.MjData, str, np.ndarray], None]
@@ -39,9 +38,8 @@ def direction_vector(d: str) -> np.ndarray:
 
 
 def _check(data: mujoco.MjData, protocol: PushProtocol, max_speed: float) -> None:
-    for w in _BAD:
-        if data.warning[w].number:
-            raise Unstable(f"MuJoCo warning {mujoco.mjtWarning(w).name} at t={data.time:.3f}s")
+    if (warning := bad_state_warning(data)) is not None:
+        raise Unstable(f"MuJoCo warning {warning} at t={data.time:.3f}s")
     if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
         raise Unstable(f"non-finite state at t={data.time:.3f}s")
     if max_speed > protocol.max_speed:

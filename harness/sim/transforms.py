@@ -48,11 +48,6 @@ def inv_T(T: np.ndarray) -> np.ndarray:
     return make_T(R.T, -R.T @ p)
 
 
-def rotation_angle(R: np.ndarray) -> float:
-    """Angle in radians of the rotation R."""
-    return float(np.arccos(np.clip((np.trace(R) - 1) / 2, -1.0, 1.0)))
-
-
 def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The smallest rotation R with R a = b (a, b unit vectors)."""
     a, b = a / np.linalg.norm(a), b / np.linalg.norm(b)
