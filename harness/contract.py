@@ -56,26 +56,30 @@ class GraspFile:
 def load_grasp_file(path: str | Path) -> GraspFile:
     path = Path(path)
     try:
-        z = np.load(path, allow_pickle=False)
-        files = set(z.files)
-    except Exception as e:  # noqa: BLE001 - any unreadable file is the same user error
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except Exception as e:  # noqa: BLE001 - any unreadable file (or member) is the same user error
         raise InputError(f"cannot read grasp file {str(path)!r}: {e}") from None
-    with z:
-        for key in ("qpos", "object"):
-            if key not in files:
-                raise InputError(f"grasp file {str(path)!r} has no {key!r} array (keys: {sorted(files)})")
-        qpos, objects = z["qpos"], z["object"]
-        if qpos.ndim != 2:
-            raise InputError(f"grasp file {str(path)!r}: qpos must be 2-D (N, D), got shape {qpos.shape}")
-        if not np.issubdtype(qpos.dtype, np.number):
-            raise InputError(f"grasp file {str(path)!r}: qpos must be numeric, got {qpos.dtype}")
-        objects = np.atleast_1d(objects)
-        if objects.shape != (len(qpos),):
-            raise InputError(
-                f"grasp file {str(path)!r}: object has shape {objects.shape}, expected ({len(qpos)},)"
-            )
-        hand = str(z["hand"]) if "hand" in files else None
-        scales = np.broadcast_to(z["object_scale"], (len(qpos),)) if "object_scale" in files else np.ones(len(qpos))
+    for key in ("qpos", "object"):
+        if key not in arrays:
+            raise InputError(f"grasp file {str(path)!r} has no {key!r} array (keys: {sorted(arrays)})")
+    qpos, objects = arrays["qpos"], arrays["object"]
+    if qpos.ndim != 2:
+        raise InputError(f"grasp file {str(path)!r}: qpos must be 2-D (N, D), got shape {qpos.shape}")
+    if not np.issubdtype(qpos.dtype, np.number):
+        raise InputError(f"grasp file {str(path)!r}: qpos must be numeric, got {qpos.dtype}")
+    objects = np.atleast_1d(objects)
+    if objects.shape != (len(qpos),):
+        raise InputError(
+            f"grasp file {str(path)!r}: object has shape {objects.shape}, expected ({len(qpos)},)"
+        )
+    hand = str(arrays["hand"]) if "hand" in arrays else None
+    scales = arrays.get("object_scale", np.ones(len(qpos)))
+    try:
+        scales = np.broadcast_to(scales, (len(qpos),)).astype(float)
+    except (ValueError, TypeError):
+        raise InputError(f"grasp file {str(path)!r}: object_scale of shape {np.shape(scales)} "
+                         f"does not fit {len(qpos)} rows") from None
     return GraspFile(
         qpos=[np.asarray(r, float) for r in qpos], objects=[str(o) for o in objects],
         scales=[float(s) for s in scales], hand=hand,

@@ -13,7 +13,7 @@ def _cache(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def known_good(tmp_path_factory):
-    """Shadow Hand grasps made by the data engine on two training objects."""
+    """Shadow Hand grasps made by the data engine on a training and a test object."""
     from harness.grasp.synth import synthesize
 
     out = tmp_path_factory.mktemp("synth") / "good.npz"

@@ -131,6 +131,15 @@ def test_bad_rows_are_invalid_and_the_batch_goes_on(known_good, tmp_path, capsys
     for i, words in [(1, "non-finite"), (2, "non-finite"), (3, "rot6d"), (4, "robot0:FFJ2"), (5, "unknown object")]:
         assert words in r[i]["error"]
         assert f"row {i}: " in err
+    broken = tmp_path / "broken.obj"
+    broken.write_text("v 0 0 0\nv 1 0 0\nf 1 2 3\n")  # a face past the last vertex
+    notply = tmp_path / "junk.ply"
+    notply.write_text("not a mesh")
+    f = write_grasps(tmp_path / "mesh.npz", [good] * 3, [str(broken), str(notply), obj], "shadow")
+    evaluate_file(f, tmp_path / "evm", P, progress=False)
+    r = rows(tmp_path / "evm")
+    assert [x["status"] for x in r] == ["invalid", "invalid", "success"]
+    assert "broken.obj" in r[0]["error"] and "junk.ply" in r[1]["error"]
     wide = write_grasps(tmp_path / "wide.npz", [np.zeros(30)], [obj], "shadow")
     evaluate_file(wide, tmp_path / "ev2", P, progress=False)
     assert "width 30, expected 33" in rows(tmp_path / "ev2")[0]["error"]
@@ -143,6 +152,14 @@ def test_unreadable_file_exits_2(tmp_path, capsys):
     assert "cannot read grasp file" in capsys.readouterr().err
     np.savez(tmp_path / "nokey.npz", q=np.zeros((1, 33)))
     assert main(["grasp-eval", str(tmp_path / "nokey.npz"), "--out", str(tmp_path / "o2"), "--quiet"]) == 2
+    corrupt = tmp_path / "corrupt.npz"
+    np.savez(corrupt, qpos=np.zeros((50, 33)), object=np.asarray(["box_00"] * 50))
+    raw = bytearray(corrupt.read_bytes())
+    raw[200] ^= 0xFF  # inside the qpos member: the zip opens, the member fails its CRC
+    corrupt.write_bytes(bytes(raw))
+    capsys.readouterr()
+    assert main(["grasp-eval", str(corrupt), "--out", str(tmp_path / "o3"), "--quiet"]) == 2
+    assert "cannot read grasp file" in capsys.readouterr().err
 
 
 def test_blow_up_is_unstable_never_success(known_good):
@@ -150,6 +167,20 @@ def test_blow_up_is_unstable_never_success(known_good):
     scene, data = scene_for("shadow", gf.objects[0])
     row = push_test(scene, data, gf.qpos[0], get_protocol("scenediffuser", max_speed=1e-9))
     assert row["status"] == "unstable" and "max_speed" in row["error"]
+    # A real blow-up: a huge push at a 50 ms step makes MuJoCo itself give up.
+    row = push_test(scene, data, gf.qpos[0], get_protocol("scenediffuser", timestep=0.05, accel=1000.0))
+    assert row["status"] == "unstable" and "mjWARN_BADQACC" in row["error"]
+
+
+def test_reset_between_makes_each_push_start_from_the_settled_grasp(known_good):
+    gf = load_grasp_file(known_good)
+    scene, data = scene_for("shadow", gf.objects[0])
+    q = gf.qpos[0]
+    all_six = push_test(scene, data, q, get_protocol("dexgraspbench"))["displacement_mm"]
+    alone = push_test(scene, data, q, get_protocol("dexgraspbench", directions=("-y",)))["displacement_mm"]
+    chained = push_test(scene, data, q, get_protocol("dexgraspbench", reset_between=False))["displacement_mm"]
+    assert all_six["-y"] == alone["-y"]
+    assert chained["-y"] != all_six["-y"]
 
 
 def test_dexgraspbench_preset_measures_rotation(known_good):
@@ -172,6 +203,6 @@ def test_data_engine_resumes_without_redoing_objects(known_good):
     before = known_good.read_bytes()
     report = synthesize(["box_00", "union_03"], 8, known_good, progress=False)
     assert known_good.read_bytes() == before
-    assert report["seconds_this_run"] < 1.0  # both objects were already done
+    assert report["objects_this_run"] == 0  # both objects were already done
     stats = json.loads(known_good.with_name("good.stats.json").read_text())
     assert stats["n"] == report["n_grasps"] and len(stats["std"]) == 24

@@ -4,7 +4,7 @@ import trimesh
 from conftest import write_grasps
 from harness.grasp.evaluate import evaluate_file
 from harness.grasp.protocol import get_protocol
-from harness.sim.objects import builtin_objects, builtin_split, load_mesh_object
+from harness.sim.objects import builtin_objects, builtin_split, cache_dir, load_mesh_object
 
 
 def test_builtin_set_is_seeded_and_split_48_10():
@@ -28,14 +28,22 @@ def test_point_cloud_lies_on_the_surface_with_normals():
         assert np.array_equal(pts, p2)
 
 
-def test_user_mesh_is_decomposed_cached_and_evaluated(tmp_path):
+def test_user_mesh_is_decomposed_cached_and_evaluated(tmp_path, monkeypatch):
     mesh = trimesh.creation.annulus(r_min=0.015, r_max=0.035, height=0.03, sections=24)
     path = tmp_path / "ring.stl"
     mesh.export(path)
+    before = set((cache_dir() / "coacd").glob("*.npz"))
     obj = load_mesh_object(path, scale=1.0)
     assert len(obj.parts) >= 3  # a ring is not convex
     assert obj.depth(np.array([[0.0, 0.0, 0.0]]))[0] < 0  # the hole is empty
     assert obj.depth(np.array([[0.025, 0.0, 0.0]]))[0] > 0.005
+    assert len(set((cache_dir() / "coacd").glob("*.npz")) - before) == 1
+    import coacd
+
+    def no_coacd(*a, **k):
+        raise AssertionError("CoACD ran again although the parts were cached")
+
+    monkeypatch.setattr(coacd, "run_coacd", no_coacd)
     again = load_mesh_object(path, scale=1.0)
     assert [len(p.vertices) for p in again.parts] == [len(p.vertices) for p in obj.parts]
     q = np.zeros(33)

@@ -43,6 +43,11 @@ def evaluate_grasp(hand_name: str, obj_ref: str, scale: float, q: np.ndarray, pr
 
 def _task(args) -> dict:
     index, hand_name, obj_ref, scale, q, proto = args
+    try:
+        scene_for(hand_name, obj_ref, scale)
+    except Exception as e:  # noqa: BLE001 - e.g. convex parts MuJoCo refuses to compile
+        return {"index": index, "status": "invalid", "penetration_mm": None, "displacement_mm": {},
+                "error": f"object {obj_ref!r} cannot be simulated: {type(e).__name__}: {e}"}
     row = evaluate_grasp(hand_name, obj_ref, scale, np.asarray(q), PushProtocol.from_dict(proto))
     row["index"] = index
     return row
@@ -127,6 +132,8 @@ def evaluate_file(
         row["object"] = gf.objects[i]
         row["joints"] = [round(float(x), 6) for x in q[9:]]
         row["sigma_level"] = round(sigma_level(q[9:], st["mean"], st["std"]), 6) if st else None
+        if row["status"] == "invalid":
+            print(f"row {i}: {row['error']}", file=sys.stderr)
         store.append(row)
         bar.update(1)
 

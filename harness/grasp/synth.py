@@ -225,5 +225,5 @@ def synthesize(
         for k, v in r["counts"].items():
             counts[k] = counts.get(k, 0) + v
     return {"n_grasps": int(len(arr)), "n_objects": len(rows), "counts": counts,
-            "seconds_this_run": round(time.perf_counter() - t0, 2), "out": str(out),
+            "objects_this_run": len(todo), "seconds_this_run": round(time.perf_counter() - t0, 2), "out": str(out),
             "stats": str(stats_path_for(out))}

@@ -262,7 +262,11 @@ def load_mesh_object(path: str | Path, scale: float = 1.0, threshold: float = 0.
     if not path.is_file():
         raise ValueError(f"mesh file {str(path)!r} does not exist")
     data = path.read_bytes()
-    mesh = trimesh.load(path, file_type=path.suffix[1:].lower(), force="mesh")
+    try:
+        mesh = trimesh.load(path, file_type=path.suffix[1:].lower(), force="mesh")
+        mesh.faces  # noqa: B018 - a face pointing past the vertices fails here
+    except Exception as e:  # noqa: BLE001 - trimesh raises many kinds for a broken file
+        raise ValueError(f"mesh file {str(path)!r} cannot be read: {type(e).__name__}: {e}") from None
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise ValueError(f"mesh file {str(path)!r} holds no triangles")
     mesh.apply_scale(scale)
