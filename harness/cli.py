@@ -9,6 +9,7 @@ import sys
 from harness.arm.dataset import DatasetError
 from harness.contract import InputError
 from harness.results import ResumeMismatch
+from harness.sim.render import RenderError
 
 EXIT_INPUT = 2
 
@@ -54,7 +55,8 @@ def cmd_grasp_eval(args) -> int:
         except ValueError as e:
             raise InputError(str(e)) from None
         args.grasps = grasps_from_policy(load_factory(args.policy), objects, args.n_per_object,
-                                         Path(args.out) / "policy_grasps.npz", hand=args.hand or "shadow")
+                                         Path(args.out) / "policy_grasps.npz", hand=args.hand or "shadow",
+                                         source=args.policy)
     summary = evaluate_file(args.grasps, args.out, _protocol(args), hand=args.hand,
                             workers=args.workers, stats=args.stats, progress=not args.quiet)
     keys = ("n_grasps", "n_invalid", "n_unstable", "success_rate", "success_rate_by_sigma",
@@ -262,7 +264,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.fn(args)
-    except (InputError, ResumeMismatch, DatasetError, ValueError) as e:
+    except (InputError, ResumeMismatch, DatasetError, RenderError, ValueError) as e:
         print(f"harness {args.cmd}: error: {e}", file=sys.stderr)
         return EXIT_INPUT
 

@@ -26,8 +26,10 @@ def run_demo(out: str | Path = "results/demo", workers: int = 2, progress: bool 
     from harness.grasp.protocol import get_protocol
     from harness.grasp.synth import stats_path_for, synthesize
     from harness.report import write_report
+    from harness.sim.render import check_gl
     from harness.video import render_grasps, render_plans
 
+    check_gl()  # fail before the scoring, not after it
     out = Path(out)
     t0 = time.perf_counter()
     protocol = get_protocol("scenediffuser")

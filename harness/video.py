@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from harness.sim.render import ARM_CAMERAS, GRASP_CAMERAS, Renderer, camera, write_video
+from harness.sim.render import ARM_CAMERAS, GRASP_CAMERAS, Renderer, camera, check_video_path, write_video
 
 
 def render_grasps(grasps: str | Path, rows: list[int], out: str | Path, protocol, hand: str | None = None,
@@ -21,6 +21,7 @@ def render_grasps(grasps: str | Path, rows: list[int], out: str | Path, protocol
     from harness.grasp.push_test import direction_vector, push_test
     from harness.sim.hands import get_hand
 
+    check_video_path(out)
     gf = load_grasp_file(grasps)
     hand_name = hand or gf.hand or "shadow"
     frames: list[np.ndarray] = []
@@ -58,6 +59,7 @@ def render_plans(scenes: str | Path, problems: list[tuple[int, int]], planner_na
     from harness.arm.execute import Episode, ExecConfig, Executor
     from harness.arm.scene import ArmModel
 
+    check_video_path(out)
     config = config or ExecConfig()
     planner = resolve_planner(planner_name)
     frames: list[np.ndarray] = []

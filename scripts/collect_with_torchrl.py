@@ -32,6 +32,7 @@ def main() -> None:
     ap.add_argument("--frames-per-batch", type=int, default=200)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--log-dir", default="results/torchrl")
+    ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     logger = CSVLogger("clutter_l2", log_dir=args.log_dir)
     kw = dict(frames_per_batch=args.frames_per_batch, total_frames=args.frames)
@@ -39,6 +40,7 @@ def main() -> None:
     # it start a weight-sync scheme that deadlocks at interpreter exit.
     collector = (Collector(make_env, make_policy(), **kw) if args.workers <= 1
                  else MultiSyncCollector([make_env] * args.workers, policy_factory=make_policy, **kw))
+    collector.set_seed(args.seed)  # each worker then starts at its own place in the problem list
     for i, batch in enumerate(collector):
         nxt = batch["next"]
         ended = nxt["done"].squeeze(-1)
@@ -49,7 +51,8 @@ def main() -> None:
         for name, value in (("episodes_ended", n_ended), ("success_rate", success),
                             ("collision_step_rate", collisions), ("mean_reward", reward)):
             logger.log_scalar(name, value, step=i)
-        print(f"batch {i}: {n_ended} episodes ended, success {success:.2f}, "
+        ids = sorted({(int(s), int(p)) for s, p in zip(batch["scene_id"].reshape(-1), batch["problem_id"].reshape(-1))})
+        print(f"batch {i}: problems {ids[:6]}{' ...' if len(ids) > 6 else ''}; {n_ended} episodes ended, success {success:.2f}, "
               f"collision steps {collisions:.3f}, mean reward {reward:.3f}")
     collector.shutdown()
     print(f"logged to {logger.log_dir}")

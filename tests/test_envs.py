@@ -54,9 +54,9 @@ def test_specs_pass_under_parallel_and_serial_env():
 def test_grasp_env_gives_the_evaluators_numbers(known_good, tmp_path):
     s = evaluate_file(known_good, tmp_path / "direct", get_protocol("scenediffuser"), progress=False)
     rows = [json.loads(x) for x in (tmp_path / "direct" / "grasps.jsonl").read_text().splitlines()]
-    player = GraspFilePlayer(known_good)
-    env = GraspEnv(objects=player.objects, batch_size=(len(rows),))
-    td = env.rollout(1, player)
+    objects = GraspFilePlayer(known_good).episode_objects
+    env = GraspEnv(objects=objects, batch_size=(len(rows),))
+    td = env.rollout(1, GraspFilePlayer(known_good, env_objects=env.objects))
     nxt = td["next"][:, 0]
     assert nxt["reward"].squeeze(-1).tolist() == [float(r["status"] == "success") for r in rows]
     assert nxt["reward"].sum().item() == s["n_success"]
@@ -72,10 +72,28 @@ def test_clutter_env_gives_the_evaluators_numbers(clutter, tmp_path):
     policy = PlannerModule("l2", scenes=clutter)
     drop = ("planning_time_ms_per_step",)
     for row in rows:
-        env.rollout(400, policy)  # stops at the episode's end
+        td = env.rollout(400, policy)  # stops at the episode's end
         got = env.result(0)
         assert {k: v for k, v in got.items() if k not in drop} == \
             {k: v for k, v in row.items() if k in got and k not in drop}
+        last = td["next"][-1]
+        assert bool(last["terminated"]) == (row["status"] == "success")
+        assert bool(last["truncated"]) == (row["status"] == "fail")
+        assert len(td) == (row["steps"] if row["status"] == "success" else 300)
+        assert np.isclose(-last["reward"].item(), row["final_joint_error_rad"], atol=1e-6)
+
+
+def test_an_unstable_episode_ends_and_is_not_stepped_again(clutter):
+    env = FrankaClutterEnv(scenes=clutter, split="all")
+    td = env.reset()
+    env._execs[0].data.qvel[0] = np.nan  # MuJoCo flags the bad state and resets its data
+    td["action"] = td["q"].clone()
+    out = env.step(td)["next"]
+    assert env.result(0)["status"] == "unstable"
+    assert bool(out["terminated"]) and bool(out["done"]) and not bool(out["truncated"])
+    assert torch.isfinite(out["reward"]).all()
+    td = env.step(out.clone().set("action", td["action"]))["next"]
+    assert env._execs[0].steps == 1 and env.result(0)["status"] == "unstable"
 
 
 def test_plan_eval_scores_a_tensordict_module_like_the_builtin(clutter, tmp_path):
@@ -119,8 +137,12 @@ def test_pixels_have_the_size_are_not_blank_and_change():
     assert px.shape[-3:] == (120, 160, 3) and px.dtype == torch.uint8
     assert px[0].float().std() > 5
     assert (px[0].int() - td["next", "pixels"][-1].int()).abs().sum() > 0
-    g = grasp_env(from_pixels=True, pixels_shape=(96, 128)).reset()
+    g_env = GraspEnv(objects=["box_00"], from_pixels=True, pixels_shape=(96, 128))
+    g = g_env.reset()
     assert g["pixels"].shape == (96, 128, 3) and g["pixels"].float().std() > 5
+    assert torch.equal(g_env.reset()["pixels"], g["pixels"])  # the kept renderer draws the same frame
+    env.close()
+    g_env.close()
 
 
 class WrongKey(TensorDictModuleBase):
@@ -147,6 +169,14 @@ def test_a_policy_with_wrong_keys_or_shapes_gets_an_error_naming_the_key():
         env.rollout(2, WrongShape())
     with pytest.raises(ValueError, match="'action' has shape"):
         grasp_env().rollout(1, WrongShape())
+
+
+def test_a_grasp_file_player_refuses_the_wrong_object(known_good):
+    objects = GraspFilePlayer(known_good).episode_objects
+    other = [o for o in ("box_00", "union_03") if o != objects[0]][0]
+    env = GraspEnv(objects=[other])
+    with pytest.raises(ValueError, match=f"row 0 is a grasp of '{objects[0]}'"):
+        env.rollout(1, GraspFilePlayer(known_good, env_objects=env.objects))
 
 
 def test_video_recorder_and_csv_logger_record_episodes(tmp_path):
@@ -202,6 +232,26 @@ def test_grasp_eval_scores_a_users_module(tmp_path, capsys):
     s = json.loads((out / "summary.json").read_text())
     assert s["n_grasps"] == 4 and s["n_invalid"] == 0 and s["success_rate"] == 0.0
     assert (out / "policy_grasps.npz").exists()
+    again = ["grasp-eval", "--policy", "test_envs:far_away_grasps", "--objects", "box_00,union_03",
+             "--n-per-object", "2", "--out", str(out), "--quiet"]
+    assert main(again) == 0  # the same policy resumes on its stored grasps
+    capsys.readouterr()
+    assert main(again[:2] + ["test_envs:wrong_key_grasps"] + again[3:]) == 2
+    assert "not by" in capsys.readouterr().err
+    assert main(again[:2] + ["test_envs:wrong_key_grasps"] + again[3:-2] + [str(tmp_path / "new"), "--quiet"]) == 2
+    assert "'action'" in capsys.readouterr().err
+
+
+class WrongKeyGrasps(TensorDictModuleBase):
+    in_keys, out_keys = ["cloud"], ["grasp"]
+
+    def forward(self, td):
+        td["grasp"] = torch.zeros(*td.batch_size, 33, dtype=torch.float64)
+        return td
+
+
+def wrong_key_grasps():
+    return WrongKeyGrasps()
 
 
 def test_missing_gl_library_is_named(monkeypatch):

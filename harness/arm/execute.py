@@ -159,6 +159,8 @@ class Executor:
 
     def advance(self, target: np.ndarray) -> float:
         """Execute one validated target; return the deepest penetration (m) during it."""
+        if self.status != "running":
+            raise RuntimeError(f"advance() on an episode that has ended ({self.status})")
         pen = self.track(target)
         self.deepest = max(self.deepest, pen)
         self.steps += 1

@@ -10,7 +10,9 @@ Keys (batch dims B first):
                  problem_id (B,) int64   [pixels (B, H, W, 3) uint8 with from_pixels=True]
     action       action (B, 7) float64: the next joint target, inside the joint limits
     reward       (B, 1): -||q - q_goal||_2 after the step
-    done         terminated on success (||q - q_goal|| < success_tol), truncated at max_steps
+    done         terminated on success (||q - q_goal|| < success_tol) or when MuJoCo reports
+                 a bad state (status ``unstable``), truncated at max_steps; a finished
+                 episode is not stepped further until it is reset
     info         collision (B, 1) bool: a contact deeper than collision_depth_mm during the
                  step; penetration_mm (B, 1): the deepest one
 Joint-valued keys are float64, so a module sees exactly what the direct evaluator's
@@ -32,6 +34,7 @@ from harness.arm.execute import Episode, ExecConfig, Executor, InvalidAction, ch
 from harness.arm.problems import make_problems
 from harness.arm.scene import N_CLOUD, ArmModel, make_scene
 from harness.envs.grasp_env import done_spec
+from harness.envs.pixels import RendererCache
 from harness.sim.franka import arm_joint_limits
 
 F64 = torch.float64
@@ -71,6 +74,7 @@ class FrankaClutterEnv(EnvBase):
             raise ValueError("FrankaClutterEnv has no problems to run")
         self.from_pixels, self.pixels_shape, self.camera = from_pixels, pixels_shape, camera
         self._arms: dict[int, ArmModel] = {}
+        self._renderers = RendererCache(pixels_shape[1], pixels_shape[0])
         B, H = self.batch_size, config.history
         lim = torch.as_tensor(arm_joint_limits(), dtype=F64)
         obs = {
@@ -136,13 +140,16 @@ class FrankaClutterEnv(EnvBase):
         return TensorDict(out, batch_size=B, device=self.device)
 
     def _render(self, i: int) -> np.ndarray:
-        from harness.sim.render import ARM_CAMERAS, Renderer, camera
+        from harness.sim.render import ARM_CAMERAS, camera
 
         ex, ep = self._execs[i], self._eps[i]
-        with Renderer(ex.arm.model, self.pixels_shape[1], self.pixels_shape[0]) as r:
-            return r.render(ex.data, camera(ARM_CAMERAS[self.camera]),
-                            spheres=[(ep.problem.goal_pose[:3], 0.02, (0.1, 0.9, 0.2, 0.8))],
-                            text=[f"step {ex.steps}"])
+        return self._renderers.get(ex.arm.model).render(
+            ex.data, camera(ARM_CAMERAS[self.camera]),
+            spheres=[(ep.problem.goal_pose[:3], 0.02, (0.1, 0.9, 0.2, 0.8))], text=[f"step {ex.steps}"])
+
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        self._renderers.close()
+        super().close(raise_if_closed=raise_if_closed)
 
     def _reset(self, tensordict: TensorDict | None = None, **kwargs) -> TensorDict:
         mask = None
@@ -172,14 +179,18 @@ class FrankaClutterEnv(EnvBase):
                 target = check_action(a[i], lim, self.config.limit_tol)
             except InvalidAction as e:
                 raise ValueError(f"FrankaClutterEnv: 'action' of env {i}: {e}") from None
-            self._last_pen[i] = ex.advance(target)
+            if ex.status == "running":  # a finished episode waits for its reset
+                self._last_pen[i] = ex.advance(target)
+            else:
+                self._last_pen[i] = 0.0
         out = self._obs()
         B = self.batch_size
-        err = np.array([np.linalg.norm(ex.q() - ep.problem.q_goal) for ex, ep in zip(self._execs, self._eps)])
-        success = np.array([ex.status == "success" for ex in self._execs])
-        trunc = np.array([ex.steps >= self.config.max_steps for ex in self._execs]) & ~success
+        err = torch.linalg.vector_norm(out["q"] - out["q_goal"], dim=-1).numpy()  # the observed joints
+        status = [ex.status for ex in self._execs]
+        ended = np.array([s in ("success", "unstable") for s in status])  # unstable: the sim cannot go on
+        trunc = np.array([s == "fail" for s in status])  # the step limit
         out["reward"] = torch.as_tensor(-err, dtype=F64).reshape(*B, 1)
-        out["terminated"] = torch.as_tensor(success).reshape(*B, 1)
+        out["terminated"] = torch.as_tensor(ended).reshape(*B, 1)
         out["truncated"] = torch.as_tensor(trunc).reshape(*B, 1)
         out["done"] = out["terminated"] | out["truncated"]
         return out

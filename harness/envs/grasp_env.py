@@ -25,6 +25,7 @@ from torchrl.data import Bounded, Categorical, Composite, NonTensor, Unbounded
 from torchrl.envs import EnvBase
 
 from harness.contract import validate_grasp
+from harness.envs.pixels import RendererCache
 from harness.grasp.evaluate import evaluate_grasp, scene_for
 from harness.grasp.protocol import DIRECTIONS, PushProtocol, get_protocol
 from harness.sim.hands import get_hand
@@ -51,6 +52,7 @@ class GraspEnv(EnvBase):
         self.hand = get_hand(hand)
         self.protocol = get_protocol(protocol) if isinstance(protocol, str) else protocol
         self.from_pixels, self.pixels_shape, self.camera = from_pixels, pixels_shape, camera
+        self._renderers = RendererCache(pixels_shape[1], pixels_shape[0])
         clouds = []
         for name in self.objects:
             p, n = resolve_object(name).point_cloud(n_points, seed=0)
@@ -108,7 +110,7 @@ class GraspEnv(EnvBase):
         return TensorDict(out, batch_size=B, device=self.device)
 
     def _render(self, names: list[str], q: np.ndarray | None) -> np.ndarray:
-        from harness.sim.render import GRASP_CAMERAS, Renderer, camera
+        from harness.sim.render import GRASP_CAMERAS, camera
 
         frames = []
         for i, name in enumerate(names):
@@ -118,9 +120,12 @@ class GraspEnv(EnvBase):
             else:
                 data.mocap_pos[:] = 10.0  # hand out of view
                 mujoco.mj_forward(scene.model, data)
-            with Renderer(scene.model, self.pixels_shape[1], self.pixels_shape[0]) as r:
-                frames.append(r.render(data, camera(GRASP_CAMERAS[self.camera])))
+            frames.append(self._renderers.get(scene.model).render(data, camera(GRASP_CAMERAS[self.camera])))
         return np.stack(frames)
+
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        self._renderers.close()
+        super().close(raise_if_closed=raise_if_closed)
 
     def _reset(self, tensordict: TensorDict | None = None, **kwargs) -> TensorDict:
         n = self.n_envs

@@ -87,18 +87,29 @@ class PlannerModule(TensorDictModuleBase):
 
 
 class GraspFilePlayer(TensorDictModuleBase):
-    """Reads ``episode`` and writes that row of a grasp file as ``action``."""
+    """Reads ``episode`` and writes that row of a grasp file as ``action``.
 
-    def __init__(self, path: str | Path):
+    Row k is meant for episode k of a ``GraspEnv(objects=player.episode_objects)``.
+    Given ``env_objects`` (that env's ``objects``), it also reads ``object_id`` and
+    refuses a row whose object is not the one the env presents."""
+
+    def __init__(self, path: str | Path, env_objects: list[str] | None = None):
         super().__init__()
-        self.in_keys, self.out_keys = ["episode"], ["action"]
         gf = load_grasp_file(path)
-        self.objects = gf.objects
+        self.episode_objects = gf.objects
+        self.env_objects = None if env_objects is None else list(env_objects)
+        self.in_keys = ["episode"] + (["object_id"] if env_objects is not None else [])
+        self.out_keys = ["action"]
         self.qpos = torch.as_tensor(np.stack(gf.qpos), dtype=torch.float64)
 
     def forward(self, td: TensorDict) -> TensorDict:
         _require(td, self.in_keys, type(self).__name__)
         idx = td["episode"].long() % len(self.qpos)
+        if self.env_objects is not None:
+            for i, o in zip(idx.reshape(-1).tolist(), td["object_id"].reshape(-1).tolist()):
+                if self.episode_objects[i] != self.env_objects[o]:
+                    raise ValueError(f"GraspFilePlayer: row {i} is a grasp of {self.episode_objects[i]!r}, "
+                                     f"but the env presents {self.env_objects[o]!r}")
         td.set("action", self.qpos[idx])
         return td
 

@@ -2,23 +2,37 @@
 
 The module sees GraspEnv observations and writes grasps; those go to a grasp file,
 which ``grasp-eval`` scores with its parallel, resumable evaluator. The file is kept,
-so a rerun scores the same grasps even when the module samples.
+with what made it, so a rerun of the same policy scores the same grasps even when the
+module samples, and a rerun of anything else into the same place is refused.
 """
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from harness.contract import InputError
 from harness.envs.grasp_env import GraspEnv
 
 
 def grasps_from_policy(module, objects: list[str], n_per_object: int, out: str | Path, hand: str = "shadow",
-                       chunk: int = 64) -> Path:
+                       chunk: int = 64, source: str = "") -> Path:
+    """Write the module's grasps for ``n_per_object`` episodes of each object to ``out``.
+
+    ``source`` names the module (the CLI passes ``module:factory``); it is stored with
+    the objects, count and hand, and an existing ``out`` is reused only when they match."""
     out = Path(out)
+    made_by = json.dumps({"policy": source, "objects": list(objects), "n_per_object": n_per_object,
+                          "hand": hand}, sort_keys=True)
     if out.exists():
+        with np.load(out, allow_pickle=False) as z:
+            before = str(z["made_by"]) if "made_by" in z.files else None
+        if before != made_by:
+            raise InputError(f"{out} holds grasps made by {before}, not by {made_by}; "
+                             "score into a new --out")
         return out
     episodes = [o for o in objects for _ in range(n_per_object)]
     qpos = []
@@ -34,6 +48,7 @@ def grasps_from_policy(module, objects: list[str], n_per_object: int, out: str |
         qpos.append(a.detach().cpu().to(torch.float64).numpy())
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.stem + ".tmp.npz")
-    np.savez(tmp, qpos=np.concatenate(qpos), object=np.asarray(episodes, dtype=str), hand=np.asarray(hand))
+    np.savez(tmp, qpos=np.concatenate(qpos), object=np.asarray(episodes, dtype=str), hand=np.asarray(hand),
+             made_by=np.asarray(made_by))
     tmp.replace(out)
     return out

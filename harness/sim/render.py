@@ -7,8 +7,10 @@ at import, unless the user did: ``egl`` where a GPU driver is present, otherwise
 
 from __future__ import annotations
 
+import atexit
 import ctypes.util
 import os
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -68,17 +70,35 @@ def camera(preset: CameraPreset, lookat=None):
     return cam
 
 
+_LIVE: "weakref.WeakSet[Renderer]" = weakref.WeakSet()
+
+
+@atexit.register
+def _close_live() -> None:
+    # Before interpreter teardown: a GL context freed from __del__ after it prints errors.
+    for r in list(_LIVE):
+        r.close()
+
+
 class Renderer:
-    """A ``mujoco.Renderer`` that is always closed, with marker and text overlays."""
+    """A ``mujoco.Renderer`` that is always closed, with marker and text overlays.
+
+    Close it (or use ``with``); any still open at exit are closed by an ``atexit`` hook."""
 
     def __init__(self, model, width: int = 480, height: int = 360):
-        check_gl()
+        self._r = None
+        gl = check_gl()
         import mujoco
 
         model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)
         model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)
         self._mujoco = mujoco
-        self._r = mujoco.Renderer(model, height, width)
+        try:
+            self._r = mujoco.Renderer(model, height, width)
+            _LIVE.add(self)
+        except Exception as e:  # noqa: BLE001 - GL context failures come in several types
+            raise RenderError(f"cannot make a {gl} GL context ({type(e).__name__}: {e}); MUJOCO_GL must "
+                              "be set before mujoco is first imported (harness sets it at import)") from None
         self.width, self.height = width, height
 
     def __enter__(self) -> "Renderer":
@@ -88,7 +108,7 @@ class Renderer:
         self.close()
 
     def close(self) -> None:
-        if self._r is not None:
+        if getattr(self, "_r", None) is not None:
             self._r.close()
             self._r = None
 
@@ -136,19 +156,26 @@ def overlay_text(frame: np.ndarray, lines: list[str]) -> np.ndarray:
     return np.asarray(img)
 
 
+VIDEO_SUFFIXES = (".mp4", ".gif")
+
+
+def check_video_path(path: str | Path) -> Path:
+    path = Path(path)
+    if path.suffix.lower() not in VIDEO_SUFFIXES:
+        raise RenderError(f"video file {str(path)!r}: use .mp4 or .gif")
+    return path
+
+
 def write_video(path: str | Path, frames: list[np.ndarray], fps: int = 20) -> Path:
     """MP4 (imageio-ffmpeg) or GIF, by the suffix of ``path``."""
     import imageio.v2 as imageio
 
-    path = Path(path)
+    path = check_video_path(path)
     if not frames:
         raise RenderError("no frames to write")
     path.parent.mkdir(parents=True, exist_ok=True)
-    suffix = path.suffix.lower()
-    if suffix == ".mp4":
+    if path.suffix.lower() == ".mp4":
         imageio.mimwrite(path, frames, format="FFMPEG", fps=fps, codec="libx264", macro_block_size=1, quality=7)
-    elif suffix == ".gif":
-        imageio.mimwrite(path, frames, duration=1000 / fps, loop=0)
     else:
-        raise RenderError(f"video file {str(path)!r}: use .mp4 or .gif")
+        imageio.mimwrite(path, frames, duration=1000 / fps, loop=0)
     return path
