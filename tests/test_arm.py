@@ -177,6 +177,45 @@ def test_bad_planner_output_is_invalid_and_the_run_goes_on(dataset, tmp_path, pl
     assert all(r["status"] == "invalid" and words in r["error"] for r in rows)
 
 
+class RaisingPlanner(L2Planner):
+    def act(self, obs):
+        if obs["step"] == 2:
+            raise RuntimeError("my network fell over")
+        return super().act(obs)
+
+
+def test_a_planner_that_raises_gets_an_invalid_row_with_its_metrics(dataset, tmp_path):
+    s = evaluate_planner("test_arm:RaisingPlanner", dataset, "test", tmp_path / "raise", progress=False)
+    rows = [json.loads(x) for x in (tmp_path / "raise" / "plans.jsonl").read_text().splitlines()]
+    assert s["n_invalid"] == 3
+    for r in rows:
+        assert r["status"] == "invalid" and "planner.act raised RuntimeError: my network fell over" in r["error"]
+        assert r["steps_run"] == 2 and r["path_length_rad"] > 0 and r["collision"] is False
+
+
+def _rows_without_timing(path):
+    rows = [json.loads(x) for x in path.read_text().splitlines()]
+    return [{k: v for k, v in r.items() if k != "planning_time_ms_per_step"} for r in rows]
+
+
+def test_ompl_planner_rows_repeat_with_any_worker_count_and_after_a_resume(dataset, tmp_path):
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "harness.cli", "plan-eval", "--planner", "ompl", "--scenes", str(dataset),
+           "--split", "all", "--quiet"]
+    one = subprocess.run(cmd + ["--out", str(tmp_path / "one"), "--workers", "1"], capture_output=True, text=True)
+    assert one.returncode == 0, one.stderr
+    assert "nanobind" not in one.stderr and "leak" not in one.stderr  # OMPL objects are freed before exit
+    evaluate_planner("ompl", dataset, "all", tmp_path / "two", workers=2, progress=False)
+    assert _rows_without_timing(tmp_path / "two" / "plans.jsonl") == _rows_without_timing(tmp_path / "one" / "plans.jsonl")
+    p = tmp_path / "two" / "plans.jsonl"
+    lines = p.read_text().splitlines(keepends=True)
+    p.write_text("".join(lines[:4]))  # killed after 4 rows: scene 1 is half done
+    evaluate_planner("ompl", dataset, "all", tmp_path / "two", workers=2, progress=False)
+    assert _rows_without_timing(p) == _rows_without_timing(tmp_path / "one" / "plans.jsonl")
+
+
 def test_missing_or_corrupt_scene_directory_exits_2(dataset, tmp_path, capsys):
     assert main(["plan-eval", "--planner", "l2", "--scenes", str(tmp_path / "nope"), "--out", str(tmp_path / "o"),
                  "--quiet"]) == 2
@@ -188,3 +227,24 @@ def test_missing_or_corrupt_scene_directory_exits_2(dataset, tmp_path, capsys):
     assert main(["plan-eval", "--planner", "l2", "--scenes", str(broken), "--out", str(tmp_path / "o2"),
                  "--quiet"]) == 2
     assert "missing or corrupt" in capsys.readouterr().err
+
+    def corrupt(name, edit, words):
+        d = tmp_path / name
+        shutil.copytree(dataset, d)
+        edit(d)
+        assert main(["plan-eval", "--planner", "l2", "--scenes", str(d), "--split", "all",
+                     "--out", str(tmp_path / f"out_{name}"), "--quiet"]) == 2
+        assert words in capsys.readouterr().err
+
+    def edit_json(path, change):
+        d = json.loads(path.read_text())
+        change(d)
+        path.write_text(json.dumps(d))
+
+    corrupt("cone", lambda d: edit_json(scene_dir(d, 0) / "scene.json",
+                                        lambda j: j["obstacles"][0].update(kind="cone")), "obstacle kind 'cone'")
+    corrupt("size", lambda d: edit_json(scene_dir(d, 0) / "scene.json",
+                                        lambda j: j["obstacles"][0].update(size=["a"])), "must be numbers")
+    corrupt("meta", lambda d: edit_json(d / "dataset.json", lambda j: j.pop("n_scenes")), "'n_scenes'")
+    corrupt("q", lambda d: edit_json(scene_dir(d, 1) / "problems.json",
+                                     lambda j: j["problems"][0].update(q_start=[0.0] * 6)), "q_start must be 7")

@@ -136,9 +136,15 @@ def make_dataset(out: str | Path, n_scenes: int = 200, seed: int = 0, n_test: in
                 for r in pool.imap_unordered(_build_scene, todo):
                     done.append(r)
                     bar.update(1)
-    n_traj = sum(len(load_problems(root, s)) for s in range(n_scenes))
+    per_scene = [len(load_problems(root, s)) for s in range(n_scenes)]
+    short = [s for s, n in enumerate(per_scene) if n < trajectories_per_scene]
+    if short:
+        print(f"clutter-make: {len(short)} scene(s) got fewer than {trajectories_per_scene} trajectories "
+              f"(fewest: {min(per_scene)}, in scene {per_scene.index(min(per_scene))}); see their problems.json "
+              "for the rejected poses", file=sys.stderr)
     return {"out": str(root), "n_scenes": n_scenes, "scenes_built_this_run": len(done),
-            "n_trajectories": n_traj, "seconds_this_run": round(time.perf_counter() - t0, 2)}
+            "n_trajectories": sum(per_scene), "min_trajectories_per_scene": min(per_scene),
+            "scenes_short_of_target": short, "seconds_this_run": round(time.perf_counter() - t0, 2)}
 
 
 # ---------------------------------------------------------------- reading
@@ -152,6 +158,11 @@ def load_dataset(root: str | Path) -> dict:
         split = json.loads((root / "split.json").read_text())
     except (OSError, json.JSONDecodeError) as e:
         raise DatasetError(f"{root} is not a clutter dataset (dataset.json/split.json): {e}") from None
+    if not isinstance(meta, dict) or not isinstance(meta.get("n_scenes"), int):
+        raise DatasetError(f"{root}/dataset.json is corrupt: it needs an integer 'n_scenes'")
+    if not isinstance(split, dict) or not all(isinstance(v, list) and all(isinstance(i, int) for i in v)
+                                              for v in split.values()):
+        raise DatasetError(f"{root}/split.json is corrupt: it needs lists of scene ids")
     return {"meta": meta, "split": split}
 
 

@@ -65,12 +65,21 @@ def _episode_task(args) -> dict:
     w = _WORKER
     traj = w["trajectories"][k] if k < len(w["trajectories"]) else None
     episode = Episode(w["scene"], w["problems"][k], w["cloud"], traj)
-    try:
-        row = w["executor"].run(episode, w["planner"])
-    except Exception as e:  # noqa: BLE001 - a planner's own failure is that episode's result
-        row = {"status": "invalid", "error": f"planner raised {type(e).__name__}: {e}"}
+    row = w["executor"].run(episode, w["planner"])
     row.update(index=f"{sid:04d}/{k:03d}", scene_id=sid, problem=k)
     return row
+
+
+def _scene_task(args) -> list[dict]:
+    """All chosen problems of one scene, in a fresh process with OMPL seeded from the scene."""
+    from harness.arm.expert import seed_process
+
+    root, sid, ks, planner_name, cfg = args
+    seed_process(SCENE_SEED_BASE + sid)
+    return [_episode_task((root, sid, k, planner_name, cfg)) for k in ks]
+
+
+SCENE_SEED_BASE = 7_919
 
 
 def summarize(rows: list[dict], config: ExecConfig) -> dict:
@@ -83,7 +92,7 @@ def summarize(rows: list[dict], config: ExecConfig) -> dict:
         per_scene[str(sid)] = {
             "n_problems": len(rs),
             "success_rate": sum(r["status"] == "success" for r in rs) / len(rs),
-            "collision_rate": sum(bool(r.get("collision")) for r in rs) / len(rs),
+            "collision_rate": sum(bool(r.get("collision")) for r in rs if r["status"] in ("success", "fail")) / len(rs),
             "mean_steps": mean_or_none(r.get("steps", config.max_steps) if r["status"] != "invalid" else config.max_steps for r in rs),
         }
     return {
@@ -93,7 +102,7 @@ def summarize(rows: list[dict], config: ExecConfig) -> dict:
         "success_rate": len(ok) / n if n else None,
         "success_without_collision_rate": sum(not r["collision"] for r in ok) / n if n else None,
         "mean_steps": mean_or_none(r["steps"] if r["status"] == "success" else config.max_steps for r in rows),
-        "collision_rate": sum(bool(r.get("collision")) for r in rows) / n if n else None,
+        "collision_rate": sum(bool(r["collision"]) for r in moved) / n if n else None,  # unstable rows' contacts are not physics
         "max_penetration_mm": max((r["max_penetration_mm"] for r in moved), default=None),
         "mean_penetration_mm": mean_or_none(r["max_penetration_mm"] for r in moved),
         "mean_path_length_rad": mean_or_none(r["path_length_rad"] for r in moved),
@@ -109,7 +118,7 @@ def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Pa
                      progress: bool = True) -> dict:
     from harness.parallel import worker_pool
 
-    resolve_planner(planner)  # fail early on a bad name
+    per_scene_seed = getattr(resolve_planner(planner), "seeded_per_scene", False)  # fails early on a bad name
     root = Path(scenes).resolve()
     ds = load_dataset(root)
     ids = scene_ids(root, split)
@@ -126,7 +135,22 @@ def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Pa
     todo = [t for t in tasks if f"{t[1]:04d}/{t[2]:03d}" not in store]
     with tqdm(total=len(tasks), initial=len(tasks) - len(todo), desc=f"plan-eval {planner}", unit="episode",
               disable=not progress, file=sys.stderr) as bar:
-        if workers <= 1:
+        if per_scene_seed and todo:
+            # A scene is replanned whole, from its seed, so a resumed run's rows equal an
+            # uninterrupted run's; rows already stored are kept.
+            unfinished = {t[1] for t in todo}
+            groups: dict[int, list[int]] = {}
+            for t in tasks:
+                if t[1] in unfinished:
+                    groups.setdefault(t[1], []).append(t[2])
+            scene_tasks = [(str(root), sid, ks, planner, config.to_dict()) for sid, ks in groups.items()]
+            with worker_pool(max(1, workers), maxtasksperchild=1) as pool:
+                for rows_of_scene in pool.imap_unordered(_scene_task, scene_tasks):
+                    new = [r for r in rows_of_scene if r["index"] not in store]
+                    for r in new:
+                        store.append(r)
+                    bar.update(len(new))
+        elif workers <= 1:
             results = map(_episode_task, todo)
             for r in results:
                 store.append(r)

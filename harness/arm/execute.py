@@ -197,7 +197,10 @@ class Executor:
         ``on_step(self)``, if given, is called once at the start and after every executed
         planning step (video)."""
         self.start(episode)
-        planner.reset(episode)
+        try:
+            planner.reset(episode)
+        except Exception as e:  # noqa: BLE001 - a planner's own failure is this episode's result
+            self.status, self.error = "invalid", f"planner.reset raised {type(e).__name__}: {e}"
         if on_step is not None:
             on_step(self)
         while self.status == "running":
@@ -207,6 +210,9 @@ class Executor:
                 target = check_action(planner.act(obs), self.arm.limits, self.config.limit_tol)
             except InvalidAction as e:
                 self.status, self.error = "invalid", str(e)
+                break
+            except Exception as e:  # noqa: BLE001
+                self.status, self.error = "invalid", f"planner.act raised {type(e).__name__}: {e}"
                 break
             finally:
                 self.think += time.perf_counter() - t

@@ -12,14 +12,11 @@ seeded from the scene, so the same scene gives the same paths.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 
 import numpy as np
 
 from harness.arm.collision import CollisionChecker
-
-os.environ.setdefault("NB_LEAK_WARNINGS", "0")
 
 
 @dataclass(frozen=True)

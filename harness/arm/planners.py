@@ -49,7 +49,12 @@ class ReplayPlanner(_Follower):
 
 
 class OMPLPlanner(_Follower):
-    """Plans at its first act(), so the planning time counts toward the episode's."""
+    """Plans at its first act(), so the planning time counts toward the episode's.
+
+    OMPL's seed can be set once per process, so plan-eval runs each scene of this
+    planner in a fresh process seeded from the scene id (``seeded_per_scene``)."""
+
+    seeded_per_scene = True
 
     def __init__(self):
         self._expert = None

@@ -46,7 +46,12 @@ class Problem:
 
     @classmethod
     def from_dict(cls, d: dict) -> "Problem":
-        a = lambda k: np.asarray(d[k], float)  # noqa: E731
+        def a(k: str) -> np.ndarray:
+            v = np.asarray(d[k], float)
+            if v.shape != (7,) or not np.isfinite(v).all():
+                raise ValueError(f"problem {d.get('index')}: {k} must be 7 finite numbers, got shape {v.shape}")
+            return v
+
         return cls(int(d["scene_id"]), int(d["index"]), a("start_pose"), a("goal_pose"), a("q_start"), a("q_goal"))
 
 

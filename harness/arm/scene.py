@@ -30,6 +30,19 @@ class Obstacle:
     pos: tuple[float, float, float]
     yaw: float
 
+    def __post_init__(self) -> None:
+        n = {"box": 3, "cylinder": 2, "sphere": 1}.get(self.kind)
+        if n is None:
+            raise ValueError(f"obstacle kind {self.kind!r}: use box, cylinder or sphere")
+        try:
+            size, pos, yaw = np.asarray(self.size, float), np.asarray(self.pos, float), float(self.yaw)
+        except (TypeError, ValueError):
+            raise ValueError(f"{self.kind} obstacle: size, pos and yaw must be numbers") from None
+        if size.shape != (n,) or not (np.isfinite(size).all() and (size > 0).all()):
+            raise ValueError(f"{self.kind} obstacle: size must be {n} positive half sizes, got {list(self.size)}")
+        if pos.shape != (3,) or not np.isfinite(pos).all() or not np.isfinite(yaw):
+            raise ValueError(f"{self.kind} obstacle: pos must be 3 finite numbers and yaw finite")
+
     @property
     def quat(self) -> tuple[float, float, float, float]:
         return (float(np.cos(self.yaw / 2)), 0.0, 0.0, float(np.sin(self.yaw / 2)))
