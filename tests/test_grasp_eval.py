@@ -167,6 +167,18 @@ def test_blow_up_is_unstable_never_success(known_good):
     scene, data = scene_for("shadow", gf.objects[0])
     row = push_test(scene, data, gf.qpos[0], get_protocol("scenediffuser", max_speed=1e-9))
     assert row["status"] == "unstable" and "max_speed" in row["error"]
+    # A push strong enough to throw the object away is a failed grasp, not a blow-up.
+    # (At 100 m/s^2 for 0.83 s it leaves at ~80 m/s, beyond max_speed.)
+    thrown = []
+    for q, obj in zip(gf.qpos, gf.objects):
+        sc, dt = scene_for("shadow", obj)
+        for d in ("-x", "+z"):
+            r = push_test(sc, dt, q, get_protocol("scenediffuser", accel=100.0, directions=(d,)))
+            assert r["status"] in ("success", "fail"), r["error"]
+            assert r["status"] != "success" or r["displacement_mm"][d] < 20
+            if r["displacement_mm"].get(d, 0) > 1000:
+                thrown.append(r["status"])
+    assert thrown and set(thrown) == {"fail"}
     # A real blow-up: a huge push at a 50 ms step makes MuJoCo itself give up.
     row = push_test(scene, data, gf.qpos[0], get_protocol("scenediffuser", timestep=0.05, accel=1000.0))
     assert row["status"] == "unstable" and "mjWARN_BADQACC" in row["error"]
@@ -206,3 +218,18 @@ def test_data_engine_resumes_without_redoing_objects(known_good):
     assert report["objects_this_run"] == 0  # both objects were already done
     stats = json.loads(known_good.with_name("good.stats.json").read_text())
     assert stats["n"] == report["n_grasps"] and len(stats["std"]) == 24
+
+
+def test_broken_finger_coupling_is_measured_not_rejected(known_good):
+    gf = load_grasp_file(known_good)
+    scene, data = scene_for("shadow", gf.objects[0])
+    q = np.array(gf.qpos[0])
+    ff1, ff0 = 9 + 4, 9 + 5  # FFJ1, FFJ0: the tendon holds FFJ0 near 1.14 * FFJ1
+    q[ff1], q[ff0] = 0.0, 1.5
+    row = push_test(scene, data, q, P)
+    assert row["status"] in ("success", "fail") and abs(row["coupling_rad"] - (1.5 - 0.001 / 0.00705)) < 1e-3
+    names = list(scene.hand.joint_names)
+    for f in ("FF", "MF", "RF", "LF"):
+        j1, j0 = 9 + names.index(f"robot0:{f}J1"), 9 + names.index(f"robot0:{f}J0")
+        q[j0] = min(q[j1] * 0.00805 / 0.00705, 1.5707)
+    assert push_test(scene, data, q, P)["coupling_rad"] < 0.15  # within the tendon, up to the J0 limit

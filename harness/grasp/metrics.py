@@ -7,6 +7,9 @@ success_rate_by_sigma   k in {1, 2, 3}: share of all grasps that succeed *and* h
 diversity_rad           per object: the standard deviation of each joint over its successful
                         grasps, averaged over joints; then averaged over objects with at least
                         two successes. The root pose is ignored, as in the paper.
+coupling_rad_mean       mean over evaluated grasps of how far the tendon-coupled joints
+                        (Shadow J0 with J1) break their coupling at the grasp pose; the
+                        tendon resolves it during settling, as in the original test.
 penetration_mm_mean     mean over evaluated (non-invalid) grasps of the maximum depth of the
                         hand surface inside the object at the grasp pose.
 """
@@ -59,6 +62,7 @@ def summarize(rows: list[dict], has_stats: bool) -> dict:
         "success_rate_by_sigma": by_sigma,
         "diversity_rad": mean_or_none(divs),
         "penetration_mm_mean": mean_or_none(r.get("penetration_mm") for r in evaluated),
+        "coupling_rad_mean": mean_or_none(r.get("coupling_rad") for r in evaluated),
         "penetration_mm_mean_success": mean_or_none(r.get("penetration_mm") for r in succ),
         "per_object": per_object,
     }

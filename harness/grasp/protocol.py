@@ -42,7 +42,8 @@ class PushProtocol:
     timestep: float = 0.002
     gravity: tuple[float, float, float] = (0.0, 0.0, 0.0)
     check_every: int = 10  # physics steps between displacement / stability checks
-    max_speed: float = 50.0  # m/s or rad/s; beyond it the simulation has blown up
+    max_speed: float = 50.0  # m/s or rad/s; beyond it the simulation has blown up (the object's
+    # linear speed is allowed accel * push_s * len(directions) on top: the push itself)
 
     def __post_init__(self) -> None:
         bad = [d for d in self.directions if d not in DIRECTIONS]

@@ -55,6 +55,11 @@ def _run(scene: GraspScene, data: mujoco.MjData, n: int, protocol: PushProtocol,
     """
     m, b = scene.model, scene.object_body
     p0, q0 = data.xpos[b].copy(), data.xquat[b].copy()
+    # The pushed object may fly off at up to accel * (push time) under the protocol's own
+    # force: that is a failed grasp, not a blow-up, so its linear speed gets that allowance.
+    lin = np.zeros(m.nv, bool)
+    lin[scene.object_dof:scene.object_dof + 3] = True
+    free_flight = protocol.accel * protocol.push_s * len(protocol.directions)
     max_d = max_speed = 0.0
     min_dot = 1.0
     done = 0
@@ -66,7 +71,8 @@ def _run(scene: GraspScene, data: mujoco.MjData, n: int, protocol: PushProtocol,
         if observer is not None:
             observer(data, phase, data.xpos[b] - p0)
         min_dot = min(min_dot, abs(float(data.xquat[b] @ q0)))
-        speed = float(np.abs(data.qvel).max(initial=0.0))
+        speed = max(float(np.abs(data.qvel[~lin]).max(initial=0.0)),
+                    float(np.linalg.norm(data.qvel[lin])) - free_flight)
         if not speed <= protocol.max_speed:  # also true for NaN
             max_speed = speed if np.isfinite(speed) else np.inf
             break
@@ -87,7 +93,8 @@ def push_test(scene: GraspScene, data: mujoco.MjData, grasp: np.ndarray, protoco
     m.opt.timestep = protocol.timestep
     m.opt.gravity[:] = protocol.gravity
     scene.set_grasp(data, grasp, protocol.squeeze, protocol.squeeze_slide)
-    row: dict = {"penetration_mm": round(scene.penetration_mm(data), 4)}
+    row: dict = {"penetration_mm": round(scene.penetration_mm(data), 4),
+                 "coupling_rad": round(scene.coupling_rad(np.asarray(grasp[9:], float)), 4)}
     disp, rot = {}, {}
     try:
         settle_d, settle_r = _run(scene, data, protocol.settle_steps, protocol, observer, "settle")

@@ -58,6 +58,18 @@ class GraspScene:
     T_mount_root: np.ndarray  # the grasp root in the mount frame
     hand_geoms: np.ndarray
     hand_points_local: list[np.ndarray]
+    coupling: np.ndarray  # (K, 6): follower, leader (grasp-joint indices), c_f, c_l, lo, hi
+
+    def coupling_rad(self, q: np.ndarray) -> float:
+        """How far the coupled joints of ``q`` (the J joint angles) break their tendons.
+
+        A fixed tendon couples follower f and leader l as lo <= c_f q_f + c_l q_l <= hi;
+        this is the largest distance (rad) of a q_f from the interval its q_l allows."""
+        worst = 0.0
+        for f, l, cf, cl, lo, hi in self.coupling:
+            a, b = sorted(((lo - cl * q[int(l)]) / cf, (hi - cl * q[int(l)]) / cf))
+            worst = max(worst, a - q[int(f)], q[int(f)] - b)
+        return float(worst)
 
     @property
     def object_mass(self) -> float:
@@ -132,6 +144,21 @@ def _hand_bodies(m: mujoco.MjModel, mount: int) -> set[int]:
     return out
 
 
+def _coupling(m: mujoco.MjModel, hand: HandSpec, jids: list[int]) -> np.ndarray:
+    """The limited two-joint fixed tendons that tie each (follower, leader) pair of ``hand``."""
+    rows = []
+    for follower, leader in hand.coupled:
+        f, l = m.joint(follower).id, m.joint(leader).id
+        for t in range(m.ntendon):
+            adr, num = m.tendon_adr[t], m.tendon_num[t]
+            joints = {int(m.wrap_objid[k]): float(m.wrap_prm[k]) for k in range(adr, adr + num)
+                      if m.wrap_type[k] == int(mujoco.mjtWrap.mjWRAP_JOINT)}
+            if m.tendon_limited[t] and set(joints) == {f, l}:
+                lo, hi = m.tendon_range[t]
+                rows.append((jids.index(f), jids.index(l), joints[f], joints[l], lo, hi))
+    return np.array(rows, float).reshape(-1, 6)
+
+
 def build_scene(hand: HandSpec, obj: ObjectAsset, n_hand_points: int = N_HAND_POINTS) -> GraspScene:
     spec = hand.build()
     add_object(spec, obj)
@@ -175,6 +202,7 @@ def build_scene(hand: HandSpec, obj: ObjectAsset, n_hand_points: int = N_HAND_PO
         ctrl_range=m.actuator_ctrlrange.copy(), mocap=int(m.body_mocapid[mocap_body]),
         object_body=ob, object_qpos=int(m.jnt_qposadr[jnt]), object_dof=int(m.jnt_dofadr[jnt]),
         T_mount_root=T_mount_root, hand_geoms=np.array(geoms), hand_points_local=pts,
+        coupling=_coupling(m, hand, jids),
     )
 
 
