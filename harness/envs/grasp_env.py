@@ -11,8 +11,8 @@ Keys (batch dims B first):
                  [pixels (B, H, W, 3) uint8 with from_pixels=True]
     action       action (B, 9 + J) float64  the grasp vector of ``harness.contract``
     reward       (B, 1): 1 for success, 0 otherwise; every step ends its episode
-    info         penetration_mm (B, 1), displacement_mm (B, 6) in DIRECTIONS order,
-                 status (B,) int64, a code of ``STATUS``
+    info         penetration_mm (B, 1), displacement_mm (B, 6) in DIRECTIONS order (NaN
+                 where the row has none: an invalid grasp), status (B,) int64, a code of ``STATUS``
 """
 
 from __future__ import annotations
@@ -94,7 +94,7 @@ class GraspEnv(EnvBase):
         status = np.zeros(len(names), np.int64)
         for i, r in enumerate(rows or []):
             status[i] = STATUS[r["status"]]
-            pen[i, 0] = r.get("penetration_mm") or 0.0
+            pen[i, 0] = np.nan if r.get("penetration_mm") is None else r["penetration_mm"]  # NaN: invalid
             disp[i] = [r.get("displacement_mm", {}).get(d, np.nan) for d in DIRECTIONS]
         out = {
             "cloud": self._clouds[ids].reshape(*B, *self._clouds.shape[1:]),

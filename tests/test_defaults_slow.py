@@ -1,0 +1,29 @@
+"""The default data-engine runs the README measures (minutes each): ``pytest -m slow``."""
+
+import json
+
+import numpy as np
+import pytest
+
+from harness.arm.dataset import load_problems, make_dataset
+from harness.grasp.synth import synthesize
+from harness.sim.objects import object_names
+
+pytestmark = pytest.mark.slow
+
+
+def test_default_grasp_synth_gives_2000_grasps_on_the_training_objects(tmp_path):
+    out = tmp_path / "shadow_train.npz"
+    report = synthesize(list(object_names("train")), 100, out, workers=2, progress=False)
+    assert report["n_grasps"] >= 2000
+    with np.load(out) as z:
+        assert z["qpos"].shape == (report["n_grasps"], 33)
+        assert set(z["object"]) <= set(object_names("train"))
+    stats = json.loads(out.with_name("shadow_train.stats.json").read_text())
+    assert stats["n"] == report["n_grasps"]
+
+
+def test_default_clutter_make_gives_50_trajectories_per_scene(tmp_path):
+    report = make_dataset(tmp_path / "clutter", workers=2, progress=False)
+    assert report["n_scenes"] == 200 and report["scenes_short_of_target"] == []
+    assert all(len(load_problems(tmp_path / "clutter", s)) == 50 for s in range(200))
