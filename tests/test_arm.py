@@ -122,7 +122,9 @@ def test_expert_reports_a_start_in_collision():
 def test_generator_is_deterministic(dataset, tmp_path):
     again = tmp_path / "again"
     make_dataset(again, n_scenes=3, n_test=1, trajectories_per_scene=3, workers=2, progress=False)
-    for f in sorted(p.relative_to(dataset) for p in dataset.rglob("*") if p.is_file()):
+    files = lambda root: sorted(p.relative_to(root) for p in root.rglob("*") if p.is_file())  # noqa: E731
+    assert files(dataset) == files(again)
+    for f in files(dataset):
         assert (dataset / f).read_bytes() == (again / f).read_bytes(), f
     assert make_scene(7, seed=1) == make_scene(7, seed=1) and make_scene(7, seed=1) != make_scene(7, seed=2)
 
