@@ -171,6 +171,22 @@ def test_a_policy_with_wrong_keys_or_shapes_gets_an_error_naming_the_key():
         grasp_env().rollout(1, WrongShape())
 
 
+def wrong_key_module():
+    return WrongKey()
+
+
+def wrong_shape_module():
+    return WrongShape()
+
+
+@pytest.mark.parametrize("factory,words", [("wrong_key_module", "no 'action' key"),
+                                           ("wrong_shape_module", "'action' has shape (9,)")])
+def test_plan_eval_names_the_key_a_bad_module_got_wrong(clutter, tmp_path, factory, words):
+    s = evaluate_planner(f"test_envs:{factory}", clutter, "test", tmp_path / "bad", progress=False)
+    rows = [json.loads(x) for x in (tmp_path / "bad" / "plans.jsonl").read_text().splitlines()]
+    assert s["n_invalid"] == len(rows) > 0 and all(words in r["error"] for r in rows)
+
+
 def test_a_grasp_file_player_refuses_the_wrong_object(known_good):
     objects = GraspFilePlayer(known_good).episode_objects
     other = [o for o in ("box_00", "union_03") if o != objects[0]][0]

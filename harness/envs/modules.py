@@ -17,6 +17,7 @@ import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModuleBase
 
+from harness.arm.execute import InvalidAction
 from harness.contract import ARM_OBS_KEYS, load_grasp_file
 
 
@@ -129,5 +130,8 @@ class ModulePlanner:
         td["scene_id"], td["problem_id"] = torch.tensor(self._ids[0]), torch.tensor(self._ids[1])
         out = self.module(td)
         if out is None or "action" not in out.keys():
-            raise ValueError("the policy wrote no 'action' key (expected a (7,) joint target)")
-        return out["action"].detach().cpu().double().numpy()
+            raise InvalidAction("the policy wrote no 'action' key (expected a (7,) joint target)")
+        a = out["action"].detach().cpu().double().numpy()
+        if a.shape != (7,):
+            raise InvalidAction(f"the policy's 'action' has shape {a.shape}, expected (7,)")
+        return a
