@@ -218,6 +218,22 @@ def test_ompl_planner_rows_repeat_with_any_worker_count_and_after_a_resume(datas
     assert _rows_without_timing(p) == _rows_without_timing(tmp_path / "one" / "plans.jsonl")
 
 
+def test_one_process_scoring_two_datasets_keeps_them_apart(dataset, tmp_path):
+    from harness.arm import evaluate
+    from harness.arm.execute import ExecConfig
+
+    other = tmp_path / "other"
+    make_dataset(other, n_scenes=2, n_test=1, seed=5, trajectories_per_scene=2, workers=1, progress=False)
+    cfg = ExecConfig().to_dict()
+    strip = lambda r: {k: v for k, v in r.items() if k != "planning_time_ms_per_step"}  # noqa: E731
+    evaluate._WORKER.clear()
+    alone = strip(evaluate._episode_task((str(other), 0, 1, "l2", cfg)))
+    evaluate._episode_task((str(dataset), 0, 1, "l2", cfg))  # same scene id, another dataset
+    assert strip(evaluate._episode_task((str(other), 0, 1, "l2", cfg))) == alone
+    short = ExecConfig(max_steps=3).to_dict()
+    assert evaluate._episode_task((str(other), 0, 1, "l2", short))["steps_run"] <= 3
+
+
 def test_missing_or_corrupt_scene_directory_exits_2(dataset, tmp_path, capsys):
     assert main(["plan-eval", "--planner", "l2", "--scenes", str(tmp_path / "nope"), "--out", str(tmp_path / "o"),
                  "--quiet"]) == 2

@@ -57,9 +57,10 @@ def _episode_task(args) -> dict:
     root, sid, k, planner_name, cfg = args
     if _WORKER.get("planner_name") != planner_name:
         _WORKER.update(planner_name=planner_name, planner=resolve_planner(planner_name))
-    if _WORKER.get("sid") != sid:
+    key = (root, sid, tuple(sorted(cfg.items())))  # one process may score several datasets and configs
+    if _WORKER.get("key") != key:
         scene, cloud = load_scene(root, sid)
-        _WORKER.update(sid=sid, scene=scene, cloud=cloud, problems=load_problems(root, sid),
+        _WORKER.update(key=key, scene=scene, cloud=cloud, problems=load_problems(root, sid),
                        trajectories=load_trajectories(root, sid),
                        executor=Executor(ArmModel.build(scene), ExecConfig(**cfg)))
     w = _WORKER

@@ -58,7 +58,7 @@ class OMPLPlanner(_Follower):
 
     def __init__(self):
         self._expert = None
-        self._scene_id = None
+        self._scene = None
 
     def reset(self, episode: Episode) -> None:
         self.episode, self.path = episode, None
@@ -70,9 +70,9 @@ class OMPLPlanner(_Follower):
             from harness.arm.scene import ArmModel
 
             scene = self.episode.scene
-            if self._scene_id != scene.scene_id:
+            if self._scene != scene:  # the whole scene, not its id: ids repeat across datasets
                 self._expert = Expert(CollisionChecker(ArmModel.build(scene)))
-                self._scene_id = scene.scene_id
+                self._scene = scene
             path, _ = self._expert.plan(obs["q"], obs["q_goal"])
             self.path = path if path is not None else np.stack([obs["q"]])  # no plan: hold still
         return super().act(obs)
