@@ -258,6 +258,28 @@ def test_grasp_eval_scores_a_users_module(tmp_path, capsys):
     assert "'action'" in capsys.readouterr().err
 
 
+class EpisodeStamp(FarAwayGrasps):
+    """Writes its episode and object into the grasp, to see what it was shown."""
+
+    in_keys = ["episode", "object_id"]
+
+    def forward(self, td):
+        td = super().forward(td)
+        td["action"][..., 0] = td["episode"].double()
+        td["action"][..., 1] = td["object_id"].double()
+        return td
+
+
+def test_policy_scoring_keeps_one_episode_numbering_across_chunks(tmp_path):
+    from harness.envs.score import grasps_from_policy
+
+    f = grasps_from_policy(EpisodeStamp(), ["box_00", "union_03"], 4, tmp_path / "g.npz", chunk=3)
+    with np.load(f) as z:
+        assert z["qpos"][:, 0].tolist() == list(range(8))
+        assert z["qpos"][:, 1].tolist() == [0.0] * 4 + [1.0] * 4
+        assert z["object"].tolist() == ["box_00"] * 4 + ["union_03"] * 4
+
+
 class WrongKeyGrasps(TensorDictModuleBase):
     in_keys, out_keys = ["cloud"], ["grasp"]
 

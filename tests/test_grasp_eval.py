@@ -13,6 +13,7 @@ from harness.grasp.evaluate import evaluate_file, scene_for
 from harness.grasp.protocol import get_protocol
 from harness.grasp.push_test import push_test
 from harness.grasp.synth import GraspSynth
+from harness.results import ResumeMismatch
 from harness.sim.hands import get_hand
 from harness.sim.transforms import matrix_to_rot6d, rot6d_to_matrix
 
@@ -110,6 +111,16 @@ def test_resume_refuses_a_different_input(known_good, tmp_path):
     assert main([ "grasp-eval", str(known_good), "--out", str(tmp_path / "ev"), "--param", "accel=1.0", "--quiet"]) == 2
     with pytest.raises(Exception, match="different run"):
         evaluate_file(known_good, tmp_path / "ev", other, progress=False)
+
+
+def test_resume_refuses_other_stats_under_the_same_name(known_good, tmp_path):
+    stats = json.loads(known_good.with_name("good.stats.json").read_text())
+    for d, scale in (("a", 1.0), ("b", 1e-6)):
+        (tmp_path / d).mkdir()
+        (tmp_path / d / "train.stats.json").write_text(json.dumps(stats | {"std": [s * scale for s in stats["std"]]}))
+    evaluate_file(known_good, tmp_path / "ev", P, stats=tmp_path / "a" / "train.stats.json", progress=False)
+    with pytest.raises(ResumeMismatch):
+        evaluate_file(known_good, tmp_path / "ev", P, stats=tmp_path / "b" / "train.stats.json", progress=False)
 
 
 def test_bad_rows_are_invalid_and_the_batch_goes_on(known_good, tmp_path, capsys):

@@ -1,9 +1,11 @@
 import numpy as np
+import pytest
 import trimesh
 
 from conftest import write_grasps
-from harness.grasp.evaluate import evaluate_file
+from harness.grasp.evaluate import evaluate_file, scene_for
 from harness.grasp.protocol import get_protocol
+from harness.results import ResumeMismatch
 from harness.sim.objects import builtin_objects, builtin_split, cache_dir, load_mesh_object
 
 
@@ -46,9 +48,16 @@ def test_user_mesh_is_decomposed_cached_and_evaluated(tmp_path, monkeypatch):
     monkeypatch.setattr(coacd, "run_coacd", no_coacd)
     again = load_mesh_object(path, scale=1.0)
     assert [len(p.vertices) for p in again.parts] == [len(p.vertices) for p in obj.parts]
+    monkeypatch.undo()
     q = np.zeros(33)
     q[:3] = [0.0, 0.0, 0.3]
     q[3:9] = [1, 0, 0, 0, 1, 0]
     f = write_grasps(tmp_path / "ring.npz", [q], [str(path)], "shadow")
     s = evaluate_file(f, tmp_path / "ev", get_protocol("scenediffuser"), progress=False)
     assert s["n_invalid"] == 0 and s["success_rate"] == 0.0  # a hand 30 cm away holds nothing
+    scene, _ = scene_for("shadow", str(path))
+    trimesh.creation.box(extents=[0.01, 0.01, 0.01]).export(path)  # the file changes on disk
+    fresh, _ = scene_for("shadow", str(path))
+    assert fresh is not scene and fresh.obj.depth(np.array([[0.025, 0.0, 0.0]]))[0] < 0  # no ring wall there now
+    with pytest.raises(ResumeMismatch):
+        evaluate_file(f, tmp_path / "ev", get_protocol("scenediffuser"), progress=False)

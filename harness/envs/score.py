@@ -35,17 +35,21 @@ def grasps_from_policy(module, objects: list[str], n_per_object: int, out: str |
                              "score into a new --out")
         return out
     episodes = [o for o in objects for _ in range(n_per_object)]
+    # One env over the whole list, so ``episode`` and ``object_id`` keep one meaning across
+    # chunks; the last chunk wraps and its extra rows are dropped.
+    env = GraspEnv(objects=episodes, hand=hand, batch_size=(min(chunk, len(episodes)),))
+    n = env.n_envs
     qpos = []
-    for start in range(0, len(episodes), chunk):
-        part = episodes[start:start + chunk]
-        env = GraspEnv(objects=part, hand=hand, batch_size=(len(part),))
+    for k in range(0, len(episodes), n):
+        env.set_seed(k // n)  # episodes k .. k + n - 1
         td = module(env.reset())
         if td is None or "action" not in td.keys():
             raise ValueError("the policy wrote no 'action' key (expected (N, 9 + J) grasp vectors)")
         a = td["action"]
-        if tuple(a.shape) != (len(part), env.hand.dim):
-            raise ValueError(f"the policy's 'action' has shape {tuple(a.shape)}, expected {(len(part), env.hand.dim)}")
-        qpos.append(a.detach().cpu().to(torch.float64).numpy())
+        if tuple(a.shape) != (n, env.hand.dim):
+            raise ValueError(f"the policy's 'action' has shape {tuple(a.shape)}, expected {(n, env.hand.dim)}")
+        qpos.append(a.detach().cpu().to(torch.float64).numpy()[: len(episodes) - k])
+    env.close()
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.stem + ".tmp.npz")
     np.savez(tmp, qpos=np.concatenate(qpos), object=np.asarray(episodes, dtype=str), hand=np.asarray(hand),

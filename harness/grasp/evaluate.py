@@ -7,6 +7,7 @@ model per (hand, object), so nothing is compiled twice per row.
 from __future__ import annotations
 
 import hashlib
+import os
 import sys
 from pathlib import Path
 
@@ -21,15 +22,26 @@ from harness.grasp.push_test import push_test
 from harness.parallel import worker_pool
 from harness.results import ResultStore, write_json
 from harness.sim.hands import get_hand
-from harness.sim.objects import resolve_object
+from harness.sim.objects import is_mesh_ref, resolve_object
 from harness.sim.scene import GraspScene, build_scene
 
 _SCENES: dict[tuple, tuple[GraspScene, mujoco.MjData]] = {}
 
 
+def _mesh_signature(obj_ref: str) -> tuple | None:
+    """Size and mtime of a mesh file, so a file changed on disk is loaded again."""
+    if not is_mesh_ref(obj_ref):
+        return None
+    try:
+        st = os.stat(obj_ref)
+    except OSError:
+        return None
+    return (st.st_size, st.st_mtime_ns)
+
+
 def scene_for(hand_name: str, obj_ref: str, scale: float = 1.0) -> tuple[GraspScene, mujoco.MjData]:
     """The cached scene and data of this process for (hand, object)."""
-    key = (hand_name, obj_ref, scale)
+    key = (hand_name, obj_ref, scale, _mesh_signature(obj_ref))
     if key not in _SCENES:
         scene = build_scene(get_hand(hand_name), resolve_object(obj_ref, scale))
         _SCENES[key] = (scene, mujoco.MjData(scene.model))
@@ -97,8 +109,12 @@ def evaluate_file(
     hand_name = hand or gf.hand or "shadow"
     spec = get_hand(hand_name)
     st = load_stats(stats, hand_name)
+    meshes = {o: _file_sha(Path(o)) for o in sorted(set(gf.objects))
+              if is_mesh_ref(o) and Path(o).is_file()}  # a mesh changed on disk is another run
     meta = {"input_sha256": _file_sha(grasps), "hand": hand_name, "protocol": protocol.to_dict(),
-            "stats": Path(st["path"]).name if st else None}
+            "stats": Path(st["path"]).name if st else None, "mesh_sha256": meshes,
+            "stats_sha256": hashlib.sha256(np.concatenate([st["mean"], st["std"]]).tobytes()).hexdigest()
+            if st else None}
     store = ResultStore(out, "grasps.jsonl", meta)
     todo = []
     proto = protocol.to_dict()
