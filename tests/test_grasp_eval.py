@@ -234,6 +234,7 @@ def test_data_engine_resumes_without_redoing_objects(known_good):
 def test_broken_finger_coupling_is_measured_not_rejected(known_good):
     gf = load_grasp_file(known_good)
     scene, data = scene_for("shadow", gf.objects[0])
+    assert max(scene.coupling_rad(q[9:]) for q in gf.qpos) < 1e-6  # the data engine keeps the coupling
     q = np.array(gf.qpos[0])
     ff1, ff0 = 9 + 4, 9 + 5  # FFJ1, FFJ0: the tendon holds FFJ0 near 1.14 * FFJ1
     q[ff1], q[ff0] = 0.0, 1.5

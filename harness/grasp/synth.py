@@ -7,7 +7,8 @@ For each candidate:
      back off along n while the open hand cuts into the object;
   3. close the fingers kinematically: every closing joint advances from the
      preshape toward the closed pose, and a joint stops as soon as any geom it
-     moves touches the object (distance < ``touch_m``);
+     moves touches the object (distance < ``touch_m``); then each tendon-coupled
+     follower (Shadow J0) is moved into the range its leader (J1) allows;
   4. run the push test on the result and keep it if it succeeds with
      penetration below ``max_penetration_mm``.
 """
@@ -102,7 +103,7 @@ class GraspSynth:
             t = np.where(moving & ~stop, t_new, t)
             moving &= ~stop & (t < 1.0)
         q = q_open + np.minimum(t, 1.0) * (q_closed - q_open)
-        return np.clip(q, sc.joint_range[:, 0], sc.joint_range[:, 1])
+        return sc.couple(np.clip(q, sc.joint_range[:, 0], sc.joint_range[:, 1]))
 
     def candidate(self, rng: np.random.Generator) -> np.ndarray | None:
         sc, cfg = self.scene, self.config
@@ -134,6 +135,7 @@ class GraspSynth:
             if g is None:
                 counts["no_free_placement"] += 1
                 continue
+            g = np.round(g, 7)  # what the file will hold is what gets tested
             row = push_test(self.scene, self.data, g, self.protocol)
             if row["status"] != "success":
                 counts[row["status"]] += 1
@@ -152,7 +154,7 @@ def _synth_task(args) -> dict:
     scene, _ = scene_for(hand_name, obj_name)
     synth = GraspSynth(scene, PushProtocol.from_dict(proto), SynthConfig(**cfg))
     kept, counts = synth.run(n, np.random.default_rng([seed, obj_index]))
-    return {"object": obj_name, "counts": counts, "qpos": [np.round(g, 7).tolist() for g in kept]}
+    return {"object": obj_name, "counts": counts, "qpos": [g.tolist() for g in kept]}
 
 
 def stats_path_for(out: str | Path) -> Path:

@@ -60,6 +60,18 @@ class GraspScene:
     hand_points_local: list[np.ndarray]
     coupling: np.ndarray  # (K, 6): follower, leader (grasp-joint indices), c_f, c_l, lo, hi
 
+    def couple(self, q: np.ndarray) -> np.ndarray:
+        """``q`` (the J joint angles) with each follower moved into the range its leader
+        allows (the intersection over its tendons), then into its joint range."""
+        q = np.array(q, float)
+        lo = np.full(len(q), -np.inf)
+        hi = np.full(len(q), np.inf)
+        for f, l, cf, cl, t_lo, t_hi in self.coupling:
+            a, b = sorted(((t_lo - cl * q[int(l)]) / cf, (t_hi - cl * q[int(l)]) / cf))
+            lo[int(f)], hi[int(f)] = max(lo[int(f)], a), min(hi[int(f)], b)
+        q = np.where(q < lo, lo, np.where(q > hi, hi, q))
+        return np.clip(q, self.joint_range[:, 0], self.joint_range[:, 1])
+
     def coupling_rad(self, q: np.ndarray) -> float:
         """How far the coupled joints of ``q`` (the J joint angles) break their tendons.
 
