@@ -9,7 +9,7 @@ from harness.arm.dataset import load_problems, make_dataset
 from harness.grasp.synth import synthesize
 from harness.sim.objects import object_names
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(3600)]  # minutes each; the suite default is 300 s
 
 
 def test_default_grasp_synth_gives_2000_grasps_on_the_training_objects(tmp_path):
