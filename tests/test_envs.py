@@ -146,10 +146,12 @@ def test_pixels_have_the_size_are_not_blank_and_change():
 
 
 class WrongKey(TensorDictModuleBase):
-    in_keys, out_keys = ["q"], ["actions"]
+    """Writes ``actions``, not ``action``, for either environment."""
+
+    in_keys, out_keys = [], ["actions"]
 
     def forward(self, td):
-        td["actions"] = td["q"].clone()
+        td["actions"] = torch.zeros(*td.batch_size, 7, dtype=torch.float64)
         return td
 
 
@@ -252,9 +254,9 @@ def test_grasp_eval_scores_a_users_module(tmp_path, capsys):
              "--n-per-object", "2", "--out", str(out), "--quiet"]
     assert main(again) == 0  # the same policy resumes on its stored grasps
     capsys.readouterr()
-    assert main(again[:2] + ["test_envs:wrong_key_grasps"] + again[3:]) == 2
+    assert main(again[:2] + ["test_envs:wrong_key_module"] + again[3:]) == 2
     assert "not by" in capsys.readouterr().err
-    assert main(again[:2] + ["test_envs:wrong_key_grasps"] + again[3:-2] + [str(tmp_path / "new"), "--quiet"]) == 2
+    assert main(again[:2] + ["test_envs:wrong_key_module"] + again[3:-2] + [str(tmp_path / "new"), "--quiet"]) == 2
     assert "'action'" in capsys.readouterr().err
 
 
@@ -278,18 +280,6 @@ def test_policy_scoring_keeps_one_episode_numbering_across_chunks(tmp_path):
         assert z["qpos"][:, 0].tolist() == list(range(8))
         assert z["qpos"][:, 1].tolist() == [0.0] * 4 + [1.0] * 4
         assert z["object"].tolist() == ["box_00"] * 4 + ["union_03"] * 4
-
-
-class WrongKeyGrasps(TensorDictModuleBase):
-    in_keys, out_keys = ["cloud"], ["grasp"]
-
-    def forward(self, td):
-        td["grasp"] = torch.zeros(*td.batch_size, 33, dtype=torch.float64)
-        return td
-
-
-def wrong_key_grasps():
-    return WrongKeyGrasps()
 
 
 def test_missing_gl_library_is_named(monkeypatch):

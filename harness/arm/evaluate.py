@@ -71,6 +71,9 @@ def _episode_task(args) -> dict:
     return row
 
 
+SCENE_SEED_BASE = 7_919
+
+
 def _scene_task(args) -> list[dict]:
     """All chosen problems of one scene, in a fresh process with OMPL seeded from the scene."""
     from harness.arm.expert import seed_process
@@ -78,9 +81,6 @@ def _scene_task(args) -> list[dict]:
     root, sid, ks, planner_name, cfg = args
     seed_process(SCENE_SEED_BASE + sid)
     return [_episode_task((root, sid, k, planner_name, cfg)) for k in ks]
-
-
-SCENE_SEED_BASE = 7_919
 
 
 def summarize(rows: list[dict], config: ExecConfig) -> dict:

@@ -29,7 +29,6 @@ from harness.sim.franka import FINGERS_OPEN
 from harness.sim.stability import bad_state_warning
 
 
-
 @dataclass(frozen=True)
 class ExecConfig:
     max_steps: int = 300

@@ -57,8 +57,8 @@ def _run(scene: GraspScene, data: mujoco.MjData, n: int, protocol: PushProtocol,
     p0, q0 = data.xpos[b].copy(), data.xquat[b].copy()
     # The pushed object may fly off at up to accel * (push time) under the protocol's own
     # force: that is a failed grasp, not a blow-up, so its linear speed gets that allowance.
-    lin = np.zeros(m.nv, bool)
-    lin[scene.object_dof:scene.object_dof + 3] = True
+    lin = np.arange(scene.object_dof, scene.object_dof + 3)
+    rest = np.setdiff1d(np.arange(m.nv), lin)
     free_flight = protocol.accel * protocol.push_s * len(protocol.directions)
     max_d = max_speed = 0.0
     min_dot = 1.0
@@ -71,7 +71,7 @@ def _run(scene: GraspScene, data: mujoco.MjData, n: int, protocol: PushProtocol,
         if observer is not None:
             observer(data, phase, data.xpos[b] - p0)
         min_dot = min(min_dot, abs(float(data.xquat[b] @ q0)))
-        speed = max(float(np.abs(data.qvel[~lin]).max(initial=0.0)),
+        speed = max(float(np.abs(data.qvel[rest]).max(initial=0.0)),
                     float(np.linalg.norm(data.qvel[lin])) - free_flight)
         if not speed <= protocol.max_speed:  # also true for NaN
             max_speed = speed if np.isfinite(speed) else np.inf

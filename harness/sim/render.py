@@ -108,7 +108,7 @@ class Renderer:
         self.close()
 
     def close(self) -> None:
-        if getattr(self, "_r", None) is not None:
+        if self._r is not None:
             self._r.close()
             self._r = None
 

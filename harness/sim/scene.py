@@ -60,28 +60,33 @@ class GraspScene:
     hand_points_local: list[np.ndarray]
     coupling: np.ndarray  # (K, 6): follower, leader (grasp-joint indices), c_f, c_l, lo, hi
 
-    def couple(self, q: np.ndarray) -> np.ndarray:
-        """``q`` (the J joint angles) with each follower moved into the range its leader
-        allows (the intersection over its tendons), then into its joint range."""
-        q = np.array(q, float)
+    def coupling_bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per joint of ``q`` (the J joint angles), the range its tendons allow it.
+
+        A fixed tendon couples follower f and leader l as lo <= c_f q_f + c_l q_l <= hi,
+        so q_l bounds q_f; a follower of several tendons gets their intersection, and a
+        joint that follows nothing gets (-inf, inf)."""
         lo = np.full(len(q), -np.inf)
         hi = np.full(len(q), np.inf)
         for f, l, cf, cl, t_lo, t_hi in self.coupling:
-            a, b = sorted(((t_lo - cl * q[int(l)]) / cf, (t_hi - cl * q[int(l)]) / cf))
-            lo[int(f)], hi[int(f)] = max(lo[int(f)], a), min(hi[int(f)], b)
+            f, l = int(f), int(l)
+            a, b = sorted(((t_lo - cl * q[l]) / cf, (t_hi - cl * q[l]) / cf))
+            lo[f], hi[f] = max(lo[f], a), min(hi[f], b)
+        return lo, hi
+
+    def couple(self, q: np.ndarray) -> np.ndarray:
+        """``q`` with each follower moved into the range its leader allows, then into its joint range."""
+        q = np.asarray(q, float)
+        lo, hi = self.coupling_bounds(q)
         q = np.where(q < lo, lo, np.where(q > hi, hi, q))
         return np.clip(q, self.joint_range[:, 0], self.joint_range[:, 1])
 
     def coupling_rad(self, q: np.ndarray) -> float:
-        """How far the coupled joints of ``q`` (the J joint angles) break their tendons.
-
-        A fixed tendon couples follower f and leader l as lo <= c_f q_f + c_l q_l <= hi;
-        this is the largest distance (rad) of a q_f from the interval its q_l allows."""
-        worst = 0.0
-        for f, l, cf, cl, lo, hi in self.coupling:
-            a, b = sorted(((lo - cl * q[int(l)]) / cf, (hi - cl * q[int(l)]) / cf))
-            worst = max(worst, a - q[int(f)], q[int(f)] - b)
-        return float(worst)
+        """How far the coupled joints of ``q`` break their tendons: the largest distance (rad)
+        of a follower from the range its leader allows."""
+        q = np.asarray(q, float)
+        lo, hi = self.coupling_bounds(q)
+        return float(max(0.0, (lo - q).max(initial=0.0), (q - hi).max(initial=0.0)))
 
     @property
     def object_mass(self) -> float:
