@@ -49,7 +49,7 @@ def run_demo(out: str | Path = "results/demo", workers: int = 2, progress: bool 
     md, page = write_report(out)
     report = {
         "grasp": {k: g[k] for k in ("n_grasps", "success_rate", "penetration_mm_mean", "diversity_rad")},
-        **{f"plan_{p}": {k: s[k] for k in ("n_problems", "success_rate", "mean_steps", "collision_rate")}
+        **{f"plan_{p}": {k: s[k] for k in ("n_problems", "success_rate", "reach_rate", "mean_steps", "collision_rate")}
            for p, s in plans.items()},
         "stats": str(stats_path_for(grasps)), "report": [str(md), str(page)],
         "seconds": round(time.perf_counter() - t0, 1),

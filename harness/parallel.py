@@ -9,12 +9,14 @@ import multiprocessing as mp
 PRELOAD = ["harness.grasp.evaluate", "harness.grasp.synth", "harness.arm.evaluate", "harness.arm.dataset"]
 
 
-def worker_pool(workers: int, maxtasksperchild: int | None = None):
+def worker_pool(workers: int, maxtasksperchild: int | None = None, preload: list[str] | None = None):
     """A process pool forked from a clean server that has the harness imported.
 
     ``forkserver`` starts workers quickly without forking the caller, which may hold
-    threads (torch, TorchRL).
+    threads (torch, TorchRL). ``preload`` (default: every evaluator and data engine)
+    names the modules the server imports; it applies when a process starts its server,
+    that is at its first pool.
     """
     ctx = mp.get_context("forkserver")
-    ctx.set_forkserver_preload(PRELOAD)
+    ctx.set_forkserver_preload(PRELOAD if preload is None else preload)
     return ctx.Pool(workers, maxtasksperchild=maxtasksperchild)

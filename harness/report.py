@@ -78,9 +78,9 @@ def _thumbnail(video: Path, path: Path) -> Path | None:
 
 GRASP_KEYS = ("n_grasps", "n_invalid", "n_unstable", "success_rate", "diversity_rad", "penetration_mm_mean",
               "penetration_mm_mean_success")
-PLAN_KEYS = ("n_problems", "n_invalid", "success_rate", "success_without_collision_rate", "mean_steps",
-             "collision_rate", "max_penetration_mm", "mean_path_length_rad", "final_ee_position_error_mm",
-             "planning_time_ms_per_step")
+PLAN_KEYS = ("n_problems", "n_invalid", "n_unstable", "success_rate", "reach_rate", "mean_steps",
+             "collision_rate", "self_collision_rate", "max_penetration_mm", "max_contact_force_n",
+             "mean_path_length_rad", "final_ee_position_error_mm", "planning_time_ms_per_step")
 
 
 def write_report(directory: str | Path) -> tuple[Path, Path]:
@@ -114,10 +114,10 @@ def write_report(directory: str | Path) -> tuple[Path, Path]:
             blocks.append(("table", [(k, _fmt(s.get(k))) for k in PLAN_KEYS]))
             per = s["per_scene"]
             blocks.append(("img", _plot_bar([f"s{k}" for k in per], [v["success_rate"] for v in per.values()],
-                                            "success per scene", "success rate", assets / f"{tag}_success.png")))
-            steps = [r["steps"] for r in _rows(s_path.parent / "plans.jsonl") if r["status"] == "success"]
+                                            "success (reached, no collision) per scene", "success rate", assets / f"{tag}_success.png")))
+            steps = [r["steps"] for r in _rows(s_path.parent / "plans.jsonl") if r["status"] == "reached"]
             if steps:
-                blocks.append(("img", _plot_hist(steps, "planning steps to success", "steps",
+                blocks.append(("img", _plot_hist(steps, "planning steps to reach the goal", "steps",
                                                  assets / f"{tag}_steps.png")))
     videos = sorted(p for ext in ("mp4", "gif") for p in root.glob(f"**/*.{ext}"))
     if videos:

@@ -1,9 +1,14 @@
 """plan-eval throughput against the physics limit, and the expert's plans per second.
 
 Executed planning steps per second of ``plan-eval --planner l2`` with 1 and 2 workers,
-beside a bare ``mj_step`` loop on the same scene models for the same number of physics
-steps (from each problem's start state), all in the same run. Then OMPL plans per second
-on the same problems.
+against the physics limit for the same number of cores, all measured in the same run:
+N bare ``mj_step`` loops started together (measured just before and just after the
+timed run, and averaged), one per core, on the scene models *without*
+the contact sensors plan-eval reads, each running its share of the same episodes (from
+each problem's start state, the servos driven at its goal, for the same planning steps
+of ``physics_steps`` MuJoCo steps). On a shared 2-core machine two loops run slower than
+one alone, so N workers are compared with N loops running at once, not with N times one.
+Then OMPL plans per second on the same problems.
 
     python scripts/bench_plan_eval.py [--scenes DIR] [--split all]
 """
@@ -12,38 +17,57 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing as mp
 import tempfile
 import time
 from pathlib import Path
 
 import mujoco
 
-from harness.arm.collision import CollisionChecker
 from harness.arm.dataset import load_problems, load_scene, make_dataset, scene_ids
 from harness.arm.evaluate import evaluate_planner
-from harness.arm.execute import ExecConfig, Executor
+from harness.arm.execute import ExecConfig
 from harness.arm.expert import Expert
 from harness.arm.scene import ArmModel
 
 
-def physics_limit(root: Path, rows: list[dict], config: ExecConfig) -> float:
-    """Planning steps per second that a bare mj_step loop allows on the same models."""
-    steps = seconds = 0.0
-    by_scene: dict[int, list[dict]] = {}
-    for r in rows:
-        by_scene.setdefault(r["scene_id"], []).append(r)
-    for sid, rs in by_scene.items():
+def _bare_loop(root: str, rows: list[dict], config: dict, barrier, out) -> None:
+    """Planning steps per second of a bare mj_step loop over ``rows`` (physics only)."""
+    cfg = ExecConfig(**config)
+    models: dict[int, tuple] = {}
+    for sid in {r["scene_id"] for r in rows}:
         scene, _ = load_scene(root, sid)
-        ex = Executor(ArmModel.build(scene), config)
-        problems = load_problems(root, sid)
-        for r in rs:
-            ex.reset(problems[r["problem"]].q_start)
-            n = r["steps_run"] * config.physics_steps
-            t = time.perf_counter()
-            mujoco.mj_step(ex.arm.model, ex.data, n)
-            seconds += time.perf_counter() - t
-            steps += r["steps_run"]
-    return steps / seconds
+        arm = ArmModel.build(scene)
+        m = scene.build_spec().compile()  # the same physics, no contact sensors
+        models[sid] = (m, mujoco.MjData(m), arm, load_problems(root, sid))
+    barrier.wait()
+    steps, seconds = 0, 0.0
+    for r in rows:
+        m, d, arm, problems = models[r["scene_id"]]
+        p = problems[r["problem"]]
+        mujoco.mj_resetData(m, d)
+        d.qpos[arm.arm_qpos], d.ctrl[arm.arm_act] = p.q_start, p.q_goal
+        d.qpos[arm.finger_qpos], d.ctrl[arm.finger_act] = cfg.fingers, cfg.fingers
+        mujoco.mj_forward(m, d)
+        t = time.perf_counter()
+        mujoco.mj_step(m, d, r["steps_run"] * cfg.physics_steps)
+        seconds += time.perf_counter() - t
+        steps += r["steps_run"]
+    out.put(steps / seconds)
+
+
+def physics_limit(root: Path, rows: list[dict], config: ExecConfig, n_loops: int) -> float:
+    """Planning steps per second of ``n_loops`` bare loops running at the same time (summed)."""
+    ctx = mp.get_context("spawn")
+    barrier, out = ctx.Barrier(n_loops), ctx.Queue()
+    shares = [rows[i::n_loops] for i in range(n_loops)]
+    procs = [ctx.Process(target=_bare_loop, args=(str(root), s, config.to_dict(), barrier, out)) for s in shares]
+    for p in procs:
+        p.start()
+    rates = [out.get() for _ in procs]
+    for p in procs:
+        p.join()
+    return sum(rates)
 
 
 def main() -> None:
@@ -58,18 +82,19 @@ def main() -> None:
         if root is None:
             root = tmp / "ds"
             make_dataset(root, n_scenes=6, n_test=1, trajectories_per_scene=10, workers=2, progress=False)
-        rates, rows = {}, []
-        for w in (1, 2):
+        rates, limits, rows = {}, {}, []
+        evaluate_planner("l2", root, args.split, tmp / "l2_rows", config, progress=False)
+        rows = [json.loads(x) for x in (tmp / "l2_rows" / "plans.jsonl").read_text().splitlines()]
+        for w in (1, 2):  # the limit is measured before and after each timed run, and averaged
+            before = physics_limit(root, rows, config, w)
             t = time.perf_counter()
             evaluate_planner("l2", root, args.split, tmp / f"l2_{w}", config, workers=w, progress=False)
-            wall = time.perf_counter() - t
-            rows = [json.loads(x) for x in (tmp / f"l2_{w}" / "plans.jsonl").read_text().splitlines()]
-            rates[w] = sum(r["steps_run"] for r in rows) / wall
-        limit = physics_limit(root, rows, config)
+            rates[w] = sum(r["steps_run"] for r in rows) / (time.perf_counter() - t)
+            limits[w] = (before + physics_limit(root, rows, config, w)) / 2
         n_plans, t_plan = 0, 0.0
         for sid in scene_ids(root, args.split):
             scene, _ = load_scene(root, sid)
-            expert = Expert(CollisionChecker(ArmModel.build(scene)))
+            expert = Expert.for_arm(ArmModel.build(scene))
             for p in load_problems(root, sid):
                 t = time.perf_counter()
                 expert.plan(p.q_start, p.q_goal)
@@ -77,10 +102,11 @@ def main() -> None:
                 n_plans += 1
     print(f"episodes: {len(rows)}   planning steps: {sum(r['steps_run'] for r in rows)}   "
           f"physics steps per planning step: {config.physics_steps}")
-    print(f"physics limit (bare mj_step, 1 core): {limit:9.1f} planning steps/s")
-    for w, r in rates.items():
-        print(f"plan-eval l2 --workers {w}:          {r:9.1f} planning steps/s   ratio per core: {r / w / limit:.2f}")
-    print(f"expert (OMPL RRTConnect + simplify):  {n_plans / t_plan:9.2f} plans/s  ({n_plans} plans, 1 core)")
+    for w in (1, 2):
+        print(f"physics limit, {w} bare loop(s) at once: {limits[w]:9.1f} planning steps/s")
+        print(f"plan-eval l2 --workers {w}:            {rates[w]:9.1f} planning steps/s   "
+              f"ratio: {rates[w] / limits[w]:.2f}")
+    print(f"expert (OMPL RRTConnect + simplify):   {n_plans / t_plan:9.2f} plans/s  ({n_plans} plans, 1 core)")
 
 
 if __name__ == "__main__":

@@ -3,7 +3,7 @@
     python scripts/collect_with_torchrl.py [--frames 600] [--workers 2] [--log-dir results/torchrl]
 
 Runs ``PlannerModule("l2")`` on ``FrankaClutterEnv`` through ``MultiSyncCollector`` (or
-``Collector`` with --workers 1), and logs success rate, collision rate and mean reward per
+``Collector`` with --workers 1), and logs reach rate, collision rate and mean reward per
 batch with TorchRL's ``CSVLogger``. Swap in any TensorDict module that honours the keys of
 ``harness.contract``.
 """
@@ -48,11 +48,11 @@ def main() -> None:
         success = float(nxt["terminated"].squeeze(-1)[ended].float().mean()) if n_ended else float("nan")
         collisions = float(nxt["collision"].float().mean())
         reward = float(nxt["reward"].mean())
-        for name, value in (("episodes_ended", n_ended), ("success_rate", success),
+        for name, value in (("episodes_ended", n_ended), ("reach_rate", success),
                             ("collision_step_rate", collisions), ("mean_reward", reward)):
             logger.log_scalar(name, value, step=i)
         ids = sorted({(int(s), int(p)) for s, p in zip(batch["scene_id"].reshape(-1), batch["problem_id"].reshape(-1))})
-        print(f"batch {i}: problems {ids[:6]}{' ...' if len(ids) > 6 else ''}; {n_ended} episodes ended, success {success:.2f}, "
+        print(f"batch {i}: problems {ids[:6]}{' ...' if len(ids) > 6 else ''}; {n_ended} episodes ended, reached {success:.2f}, "
               f"collision steps {collisions:.3f}, mean reward {reward:.3f}")
     collector.shutdown()
     print(f"logged to {logger.log_dir}")

@@ -8,7 +8,7 @@ import pytest
 from harness.arm.collision import CollisionChecker
 from harness.arm.dataset import load_problems, load_trajectories, make_dataset, scene_dir
 from harness.arm.evaluate import evaluate_planner
-from harness.arm.execute import Episode, Executor
+from harness.arm.execute import Episode, ExecConfig, Executor
 from harness.arm.expert import Expert, ExpertConfig, path_is_valid
 from harness.arm.ik import HOME, GoalIK, IKConfig, pose_error
 from harness.arm.planners import L2Planner
@@ -46,7 +46,7 @@ def test_straight_line_in_empty_scene_succeeds():
     arm = ArmModel.build(ClutterScene(900, 0, ()))
     goal = HOME + np.array([0.8, 0.3, -0.3, 0.4, 0.2, -0.3, 0.5])
     row = _run(arm, _problem(arm, HOME, goal), L2Planner(max_step=0.1))
-    assert row["status"] == "success" and not row["collision"]
+    assert row["status"] == "reached" and not row["collision"]
     assert row["final_joint_error_rad"] < 0.2 and row["steps"] < 300
 
 
@@ -64,7 +64,105 @@ def test_plan_through_a_box_is_flagged_as_collision():
     wall = ClutterScene(902, 0, (Obstacle("box", (0.15, 0.03, 0.2), (0.5, 0.0, 0.2), 0.0),))
     arm = ArmModel.build(wall)
     row = _run(arm, _problem(arm, q0, q1), L2Planner(max_step=0.1))
-    assert row["collision"] and row["max_penetration_mm"] > 1.0
+    assert row["collision"] and row["max_penetration_mm"] > 1.0 and "obstacle0" in row["first_contact"]
+
+
+class _Hold:
+    """Commands one joint target for the whole episode."""
+
+    def __init__(self, target):
+        self.target, self.sent = np.asarray(target, float), 0
+
+    def reset(self, episode):
+        pass
+
+    def act(self, obs):
+        self.sent += 1
+        return self.target.copy()
+
+
+def _reference_contacts(arm, q0, targets, physics_steps=20):
+    """The same execution stepped one physics step at a time, contacts read from MuJoCo's
+    contact list and mj_contactForce (not the contact sensors the executor reads)."""
+    m, d = arm.model, mujoco.MjData(arm.model)
+    d.qpos[arm.arm_qpos], d.ctrl[arm.arm_act] = q0, q0
+    d.qpos[arm.finger_qpos], d.ctrl[arm.finger_act] = 0.04, 0.04
+    mujoco.mj_forward(m, d)
+    is_arm, is_world = arm.is_arm_geom, arm.is_world_geom
+    steps, depth, force, self_hit, f6 = 0, 0.0, 0.0, False, np.zeros(6)
+    for t in targets:
+        d.ctrl[arm.arm_act] = t
+        for _ in range(physics_steps):
+            mujoco.mj_step(m, d)
+            hit = False
+            for i in range(d.ncon):
+                c = d.contact[i]
+                a1, a2 = is_arm[c.geom1], is_arm[c.geom2]
+                if (a1 and is_world[c.geom2]) or (a2 and is_world[c.geom1]) or (a1 and a2):
+                    hit = True
+                    self_hit |= bool(a1 and a2)
+                    depth = max(depth, -c.dist)
+                    mujoco.mj_contactForce(m, d, i, f6)
+                    force = max(force, f6[0])
+            steps += hit
+    return steps, depth, force, self_hit
+
+
+def _hold_episode(arm, q0, target, max_steps=40):
+    planner = _Hold(target)
+    row = Executor(arm, ExecConfig(max_steps=max_steps)).run(
+        Episode(arm.scene, Problem(arm.scene.scene_id, 0, np.zeros(7), np.zeros(7), q0, q0 + 5.0),
+                np.zeros((8, 3))), planner)
+    return row, [target] * planner.sent
+
+
+def test_a_shallow_hard_contact_is_a_collision_at_every_physics_step():
+    """Link 6 pressed against a wall by the base servo: about 0.5 mm deep at about 20 N,
+    which the old check (deeper than 1 mm, every 5 steps) called no collision."""
+    wall = Obstacle("box", (0.3, 0.02, 0.4), (0.2, -0.25, 0.4), 0.0)
+    arm = ArmModel.build(ClutterScene(905, 0, (wall,)))
+    touch = np.array([HOME[0] - 0.655, *HOME[1:]])  # the base yaw at which link 6 meets the wall
+    assert not CollisionChecker(arm).is_valid(touch)
+    row, targets = _hold_episode(arm, touch + [0.05, 0, 0, 0, 0, 0, 0], touch - [0.02, 0, 0, 0, 0, 0, 0])
+    assert row["collision"] and not row["self_collision"]
+    assert 0.0 < row["max_penetration_mm"] < 1.0 and row["max_contact_force_n"] > 10.0
+    assert row["first_contact"] == "obstacle0 vs panda0_link6"
+    steps, depth, force, self_hit = _reference_contacts(arm, touch + [0.05, 0, 0, 0, 0, 0, 0], targets)
+    assert row["contact_steps"] == steps > 500
+    assert row["max_penetration_mm"] == pytest.approx(depth * 1000, abs=1e-4)
+    assert row["max_contact_force_n"] == pytest.approx(force, abs=1e-3)
+
+
+def test_planning_clearance_matches_the_geometric_distance():
+    """The checker's verdict against mj_geomDistance, an independent distance query."""
+    wall = Obstacle("box", (0.3, 0.02, 0.4), (0.2, -0.25, 0.4), 0.0)
+    arm = ArmModel.build(ClutterScene(905, 0, (wall,)))
+    m, d = arm.model, mujoco.MjData(arm.model)
+    tight, free = CollisionChecker(arm, clearance_m=0.01), CollisionChecker(arm, clearance_m=0.0)
+    wall_geom = arm.obstacle_geoms[1]
+    checked = 0
+    for yaw in np.linspace(-0.70, -0.55, 31):
+        q = np.array([HOME[0] + yaw, *HOME[1:]])
+        d.qpos[arm.arm_qpos], d.qpos[arm.finger_qpos] = q, 0.04
+        mujoco.mj_kinematics(m, d)
+        dist = min(mujoco.mj_geomDistance(m, d, int(g), int(wall_geom), 0.1, None) for g in arm.arm_geoms)
+        if abs(dist - 0.01) > 1e-4 and abs(dist) > 1e-4:
+            assert tight.is_valid(q) == (dist > 0.01), (yaw, dist)
+            assert free.is_valid(q) == (dist > 0.0), (yaw, dist)
+            checked += 1
+    assert checked > 20
+
+
+def test_self_collision_is_counted():
+    arm = ArmModel.build(ClutterScene(906, 0, ()))
+    folded = np.array([0.0, -0.785, 0.0, -3.0, 0.0, -0.25, 0.785])  # the fingers fold onto link 1
+    row, targets = _hold_episode(arm, HOME, folded, max_steps=30)
+    assert row["collision"] and row["self_collision"]
+    assert "panda0_link1" in row["first_contact"] and "finger" in row["first_contact"]
+    steps, depth, force, self_hit = _reference_contacts(arm, HOME, targets)
+    assert self_hit and row["contact_steps"] == steps > 0
+    assert row["max_penetration_mm"] == pytest.approx(depth * 1000, abs=1e-4)
+    assert row["max_contact_force_n"] == pytest.approx(force, abs=1e-3)
 
 
 def test_ik_meets_tolerance_and_reports_failures():

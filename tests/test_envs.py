@@ -77,9 +77,10 @@ def test_clutter_env_gives_the_evaluators_numbers(clutter, tmp_path):
         assert {k: v for k, v in got.items() if k not in drop} == \
             {k: v for k, v in row.items() if k in got and k not in drop}
         last = td["next"][-1]
-        assert bool(last["terminated"]) == (row["status"] == "success")
-        assert bool(last["truncated"]) == (row["status"] == "fail")
-        assert len(td) == (row["steps"] if row["status"] == "success" else 300)
+        assert bool(last["terminated"]) == (row["status"] == "reached")
+        assert bool(last["truncated"]) == (row["status"] == "timeout")
+        assert len(td) == (row["steps"] if row["status"] == "reached" else 300)
+        assert bool(td["next", "collision"].any()) == row["collision"]
         assert np.isclose(-last["reward"].item(), row["final_joint_error_rad"], atol=1e-6)
 
 

@@ -27,10 +27,11 @@ from pathlib import Path
 import numpy as np
 
 from harness.arm.expert import ExpertConfig
+from harness.arm.ik import IKConfig
 from harness.arm.problems import Problem, ProblemConfig
 from harness.arm.scene import ClutterScene, SceneConfig, make_scene, split_ids
 
-VERSION = 1
+VERSION = 2  # 2: IK goals and expert paths keep a clearance to the obstacles
 
 
 class DatasetError(Exception):
@@ -52,9 +53,8 @@ def _build_scene(args) -> dict:
     from harness.arm.expert import seed_process
 
     seed_process(seed * 100_003 + sid)
-    from harness.arm.collision import CollisionChecker
     from harness.arm.expert import Expert
-    from harness.arm.ik import GoalIK
+    from harness.arm.ik import GoalIK, IKConfig
     from harness.arm.problems import make_problems
     from harness.arm.scene import ArmModel
 
@@ -68,8 +68,8 @@ def _build_scene(args) -> dict:
     np.save(d / "cloud.tmp.npy", scene.point_cloud())
     os.replace(d / "cloud.tmp.npy", cloud_path)
     arm = ArmModel.build(scene)
-    ik = GoalIK(arm)
-    expert = Expert(CollisionChecker(arm), ExpertConfig(**cfgs["expert"]))
+    ik = GoalIK(arm, IKConfig(**cfgs["ik"]))
+    expert = Expert.for_arm(arm, ExpertConfig(**cfgs["expert"]))
     rng = np.random.default_rng([seed, sid, 1])
     problems, paths, rejected = [], [], []
     pcfg = ProblemConfig(**cfgs["problem"])
@@ -102,7 +102,7 @@ def _build_scene(args) -> dict:
 def make_dataset(out: str | Path, n_scenes: int = 200, seed: int = 0, n_test: int = 40,
                  trajectories_per_scene: int = 50, workers: int = 1, progress: bool = True,
                  scene_config: SceneConfig = SceneConfig(), problem_config: ProblemConfig = ProblemConfig(),
-                 expert_config: ExpertConfig = ExpertConfig()) -> dict:
+                 expert_config: ExpertConfig = ExpertConfig(), ik_config: IKConfig = IKConfig()) -> dict:
     from tqdm import tqdm
 
     from harness.parallel import worker_pool
@@ -112,7 +112,7 @@ def make_dataset(out: str | Path, n_scenes: int = 200, seed: int = 0, n_test: in
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
     cfgs = {"scene": dataclasses.asdict(scene_config), "problem": dataclasses.asdict(problem_config),
-            "expert": dataclasses.asdict(expert_config)}
+            "expert": dataclasses.asdict(expert_config), "ik": dataclasses.asdict(ik_config)}
     meta = {"version": VERSION, "n_scenes": n_scenes, "seed": seed, "n_test": n_test,
             "trajectories_per_scene": trajectories_per_scene, **{f"{k}_config": v for k, v in cfgs.items()}}
     meta = json.loads(json.dumps(meta))

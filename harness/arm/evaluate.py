@@ -1,16 +1,21 @@
 """plan-eval: execute a planner on every problem of a split, write rows, resume.
 
-Metrics (from the rows alone):
-    success_rate                 ||q - q_goal||_2 < success_tol within max_steps
-    mean_steps                   planning steps to success; failures count as max_steps (paper)
-    collision_rate               episodes with an arm-obstacle or arm-table contact deeper than
-                                 collision_depth_mm (1 mm)
-    success_without_collision_rate
-    max_penetration_mm           deepest such contact over all episodes (and its mean)
+Metrics (from the rows alone; every episode counts, invalid and unstable ones included):
+    success_rate                 reached the goal (||q - q_goal||_2 < success_tol within max_steps)
+                                 with no collision, as MpiNets and cuRobo count it
+    reach_rate                   reached the goal, collisions allowed (the SceneDiffuser criterion)
+    mean_steps                   planning steps to reach the goal; episodes that did not reach
+                                 it count as max_steps (the paper's reading)
+    collision_rate               episodes in which the arm penetrated the table, an obstacle or
+                                 itself at any physics step (``harness.arm.contacts``)
+    self_collision_rate          episodes in which two arm links penetrated
+    max_penetration_mm           deepest penetration over all episodes (and its mean)
+    max_contact_force_n          largest normal contact force over all episodes (and its mean)
     mean_path_length_rad         sum of ||q_{t+1} - q_t||_2 over executed planning steps
     final_ee_position_error_mm   end-effector distance to the goal position at the end
     planning_time_ms_per_step    wall time of the planner's act(), per planning step
-Invalid and unstable episodes count as failures and are left out of the motion means.
+The motion means (path length, end-effector error, planning time) leave out invalid and
+unstable episodes, whose motion was cut short.
 """
 
 from __future__ import annotations
@@ -72,45 +77,67 @@ def _episode_task(args) -> dict:
 
 
 SCENE_SEED_BASE = 7_919
+SCENE_CHUNK = 25  # problems per task: a killed run loses at most this many rows per worker
+
+
+def _scene_chunks(todo: list[tuple], root: str, planner: str, cfg: dict) -> list[tuple]:
+    """Consecutive problems of the same scene, at most ``SCENE_CHUNK`` per task."""
+    out: list[tuple] = []
+    for _, sid, k, _, _ in todo:
+        if out and out[-1][1] == sid and len(out[-1][2]) < SCENE_CHUNK:
+            out[-1][2].append(k)
+        else:
+            out.append((root, sid, [k], planner, cfg))
+    return out
+
+
+def _scene_rows(args) -> list[dict]:
+    """The chosen problems of one scene, in this worker (its model is compiled once)."""
+    root, sid, ks, planner_name, cfg = args
+    return [_episode_task((root, sid, k, planner_name, cfg)) for k in ks]
 
 
 def _scene_task(args) -> list[dict]:
     """All chosen problems of one scene, in a fresh process with OMPL seeded from the scene."""
     from harness.arm.expert import seed_process
 
-    root, sid, ks, planner_name, cfg = args
-    seed_process(SCENE_SEED_BASE + sid)
-    return [_episode_task((root, sid, k, planner_name, cfg)) for k in ks]
+    seed_process(SCENE_SEED_BASE + args[1])
+    return _scene_rows(args)
+
+
+def _rates(rs: list[dict], config: ExecConfig) -> dict:
+    n = len(rs)
+    reached = [r for r in rs if r["status"] == "reached"]
+    return {
+        "n_problems": n,
+        "success_rate": sum(not r["collision"] for r in reached) / n if n else None,
+        "reach_rate": len(reached) / n if n else None,
+        "collision_rate": sum(bool(r["collision"]) for r in rs) / n if n else None,
+        "mean_steps": mean_or_none(r["steps"] if r["status"] == "reached" else config.max_steps for r in rs),
+    }
 
 
 def summarize(rows: list[dict], config: ExecConfig) -> dict:
     n = len(rows)
-    ok = [r for r in rows if r["status"] == "success"]
-    moved = [r for r in rows if r["status"] in ("success", "fail")]
-    per_scene: dict[int, dict] = {}
-    for sid in sorted({r["scene_id"] for r in rows}):
-        rs = [r for r in rows if r["scene_id"] == sid]
-        per_scene[str(sid)] = {
-            "n_problems": len(rs),
-            "success_rate": sum(r["status"] == "success" for r in rs) / len(rs),
-            "collision_rate": sum(bool(r.get("collision")) for r in rs if r["status"] in ("success", "fail")) / len(rs),
-            "mean_steps": mean_or_none(r.get("steps", config.max_steps) if r["status"] != "invalid" else config.max_steps for r in rs),
-        }
+    moved = [r for r in rows if r["status"] in ("reached", "timeout")]
+    reached = [r for r in rows if r["status"] == "reached"]
+    scenes = sorted({r["scene_id"] for r in rows})
     return {
-        "n_problems": n,
+        **_rates(rows, config),
         "n_invalid": sum(r["status"] == "invalid" for r in rows),
         "n_unstable": sum(r["status"] == "unstable" for r in rows),
-        "success_rate": len(ok) / n if n else None,
-        "success_without_collision_rate": sum(not r["collision"] for r in ok) / n if n else None,
-        "mean_steps": mean_or_none(r["steps"] if r["status"] == "success" else config.max_steps for r in rows),
-        "collision_rate": sum(bool(r["collision"]) for r in moved) / n if n else None,  # unstable rows' contacts are not physics
-        "max_penetration_mm": max((r["max_penetration_mm"] for r in moved), default=None),
-        "mean_penetration_mm": mean_or_none(r["max_penetration_mm"] for r in moved),
+        "self_collision_rate": sum(bool(r["self_collision"]) for r in rows) / n if n else None,
+        "max_penetration_mm": max((r["max_penetration_mm"] for r in rows if r["max_penetration_mm"] is not None),
+                                  default=None),
+        "mean_penetration_mm": mean_or_none(r["max_penetration_mm"] for r in rows),
+        "max_contact_force_n": max((r["max_contact_force_n"] for r in rows if r["max_contact_force_n"] is not None),
+                                   default=None),
+        "mean_contact_force_n": mean_or_none(r["max_contact_force_n"] for r in rows),
         "mean_path_length_rad": mean_or_none(r["path_length_rad"] for r in moved),
-        "mean_path_length_rad_success": mean_or_none(r["path_length_rad"] for r in ok),
+        "mean_path_length_rad_reached": mean_or_none(r["path_length_rad"] for r in reached),
         "final_ee_position_error_mm": mean_or_none(r["final_ee_position_error_mm"] for r in moved),
         "planning_time_ms_per_step": mean_or_none(r["planning_time_ms_per_step"] for r in moved),
-        "per_scene": per_scene,
+        "per_scene": {str(sid): _rates([r for r in rows if r["scene_id"] == sid], config) for sid in scenes},
     }
 
 
@@ -145,7 +172,7 @@ def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Pa
                 if t[1] in unfinished:
                     groups.setdefault(t[1], []).append(t[2])
             scene_tasks = [(str(root), sid, ks, planner, config.to_dict()) for sid, ks in groups.items()]
-            with worker_pool(max(1, workers), maxtasksperchild=1) as pool:
+            with worker_pool(max(1, workers), maxtasksperchild=1, preload=["harness.arm.evaluate"]) as pool:
                 for rows_of_scene in pool.imap_unordered(_scene_task, scene_tasks):
                     new = [r for r in rows_of_scene if r["index"] not in store]
                     for r in new:
@@ -157,10 +184,13 @@ def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Pa
                 store.append(r)
                 bar.update(1)
         else:
-            with worker_pool(workers) as pool:
-                for r in pool.imap_unordered(_episode_task, todo, chunksize=4):
-                    store.append(r)
-                    bar.update(1)
+            # Whole scenes (in chunks) per task, so a worker compiles each of its scenes once.
+            scene_tasks = _scene_chunks(todo, str(root), planner, config.to_dict())
+            with worker_pool(workers, preload=["harness.arm.evaluate"]) as pool:
+                for rows_of_chunk in pool.imap_unordered(_scene_rows, scene_tasks):
+                    for r in rows_of_chunk:
+                        store.append(r)
+                    bar.update(len(rows_of_chunk))
     rows = store.finalize()
     for r in rows:
         if r["status"] == "invalid":

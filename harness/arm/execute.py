@@ -23,6 +23,7 @@ from typing import Callable, Protocol
 import mujoco
 import numpy as np
 
+from harness.arm.contacts import NO_CONTACT, ContactMonitor, StepContacts, first_contact_pair
 from harness.arm.problems import Problem
 from harness.arm.scene import ArmModel, ClutterScene
 from harness.sim.franka import FINGERS_OPEN
@@ -35,8 +36,6 @@ class ExecConfig:
     physics_steps: int = 20  # MuJoCo steps (of 2 ms) per planning step
     success_tol: float = 0.2
     history: int = 8
-    check_every: int = 5  # physics steps between contact checks
-    collision_depth_mm: float = 1.0
     limit_tol: float = 1e-6
     fingers: float = FINGERS_OPEN
 
@@ -58,6 +57,9 @@ class Planner(Protocol):
     def reset(self, episode: Episode) -> None: ...
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray: ...
+
+
+_STATE = mujoco.mjtState.mjSTATE_INTEGRATION  # everything mj_step reads, warm start included
 
 
 class InvalidAction(Exception):
@@ -83,17 +85,16 @@ def check_action(target, limits: np.ndarray, tol: float) -> np.ndarray:
 
 
 class Executor:
-    """Runs episodes on one scene's compiled model."""
+    """Runs episodes on one scene's compiled model (built with its contact sensors)."""
 
     def __init__(self, arm: ArmModel, config: ExecConfig = ExecConfig()):
         self.arm, self.config = arm, config
         m = arm.model
         self.data = mujoco.MjData(m)
-        moving = np.zeros(m.ngeom, bool)
-        moving[arm.moving_geoms] = True
-        obstacle = np.zeros(m.ngeom, bool)
-        obstacle[arm.obstacle_geoms] = True
-        self.moving, self.obstacle = moving, obstacle
+        self.contacts = ContactMonitor(m, self.data)
+        self._lo, self._hi = arm.limits[:, 0] - config.limit_tol, arm.limits[:, 1] + config.limit_tol
+        self._is_arm, self._is_world = arm.is_arm_geom, arm.is_world_geom
+        self._saved = np.empty(mujoco.mj_stateSize(m, _STATE))
 
     def reset(self, q: np.ndarray) -> None:
         m, d, arm = self.arm.model, self.data, self.arm
@@ -104,27 +105,42 @@ class Executor:
         d.ctrl[arm.finger_act] = self.config.fingers
         mujoco.mj_forward(m, d)
 
-    def penetration(self) -> float:
-        """Deepest arm-obstacle (or arm-table) penetration now, in metres (0 if none)."""
-        d = self.data
-        n = d.ncon
-        if n == 0:
-            return 0.0
-        g1, g2, dist = d.contact.geom1[:n], d.contact.geom2[:n], d.contact.dist[:n]
-        pair = (self.moving[g1] & self.obstacle[g2]) | (self.moving[g2] & self.obstacle[g1])
-        return float(max(0.0, -dist[pair].min(initial=0.0)))
-
-    def track(self, target: np.ndarray) -> float:
-        """Track ``target`` for one planning step; return the deepest penetration seen."""
+    def track(self, target: np.ndarray) -> StepContacts:
+        """Track ``target`` for one planning step; return its contacts, every physics step."""
         c, m, d = self.config, self.arm.model, self.data
         d.ctrl[self.arm.arm_act] = target
-        deepest, done = 0.0, 0
+        if self.first_contact is None:
+            mujoco.mj_getState(m, d, self._saved, _STATE)
+        n = self.contacts.nsample
+        total, done = NO_CONTACT, 0
         while done < c.physics_steps:
-            k = min(c.check_every, c.physics_steps - done)
+            k = min(n, c.physics_steps - done)
             mujoco.mj_step(m, d, k)
             done += k
-            deepest = max(deepest, self.penetration())
-        return deepest
+            got = self.contacts.read(d, k)
+            if got.steps:
+                total = StepContacts(max(total.depth_m, got.depth_m), max(total.force_n, got.force_n),
+                                     total.steps + got.steps, total.self_contact or got.self_contact)
+        if total.steps and self.first_contact is None:
+            self._name_first_contact()
+        return total
+
+    def checked(self, target) -> np.ndarray:
+        """``target`` as a (7,) float array inside the joint limits, or ``InvalidAction``."""
+        a = np.asarray(target, dtype=float)
+        if a.shape == (7,) and ((a >= self._lo) & (a <= self._hi)).all():  # False for NaN
+            return a
+        return check_action(a, self.arm.limits, self.config.limit_tol)
+
+    def _name_first_contact(self) -> None:
+        """Replay this planning step one physics step at a time, from its saved state, to name
+        the first pair in contact; the replay ends in the same state."""
+        m, d = self.arm.model, self.data
+        mujoco.mj_setState(m, d, self._saved, _STATE)
+        for _ in range(self.config.physics_steps):
+            mujoco.mj_step(m, d)  # d.contact now holds the contacts of the state this step began at
+            if self.first_contact is None:
+                self.first_contact = first_contact_pair(m, d, self._is_arm, self._is_world)
 
     def q(self) -> np.ndarray:
         return self.data.qpos[self.arm.arm_qpos].copy()
@@ -140,34 +156,44 @@ class Executor:
         self.episode = episode
         self._q = self.q()
         self.history = np.tile(self._q, (c.history, 1))
-        self.path_len = self.deepest = self.think = 0.0
-        self.steps, self.error = 0, None
+        self.path_len = self.deepest = self.max_force = self.think = 0.0
+        self.steps, self.contact_steps, self.error = 0, 0, None
+        self.self_contact = False
+        self.first_contact, self.first_contact_step = None, None
         self.status = "running"
         self._settle()
 
     def _settle(self) -> None:
-        if np.linalg.norm(self._q - self.episode.problem.q_goal) < self.config.success_tol:
-            self.status = "success"
+        e = self._q - self.episode.problem.q_goal
+        if np.sqrt(e @ e) < self.config.success_tol:
+            self.status = "reached"
         elif self.steps >= self.config.max_steps:
-            self.status = "fail"
+            self.status = "timeout"
 
     def observation(self) -> dict[str, np.ndarray]:
         p = self.episode.problem
         return {"cloud": self.episode.cloud, "q": self._q.copy(), "q_goal": p.q_goal, "goal_pose": p.goal_pose,
                 "history": self.history.copy(), "step": np.asarray(self.steps)}
 
-    def advance(self, target: np.ndarray) -> float:
-        """Execute one validated target; return the deepest penetration (m) during it."""
+    def advance(self, target: np.ndarray) -> StepContacts:
+        """Execute one validated target; return the arm's contacts during it."""
         if self.status != "running":
             raise RuntimeError(f"advance() on an episode that has ended ({self.status})")
+        had_contact = self.first_contact is not None
         pen = self.track(target)
-        self.deepest = max(self.deepest, pen)
+        self.deepest = max(self.deepest, pen.depth_m)
+        self.max_force = max(self.max_force, pen.force_n)
+        self.contact_steps += pen.steps
+        self.self_contact |= pen.self_contact
+        if self.first_contact is not None and not had_contact:
+            self.first_contact_step = self.steps
         self.steps += 1
         q_new = self.q()
         if not np.isfinite(q_new).all() or bad_state_warning(self.data) is not None:
             self.status, self.error = "unstable", "MuJoCo reported a bad state during tracking"
             return pen
-        self.path_len += float(np.linalg.norm(q_new - self._q))
+        dq = q_new - self._q
+        self.path_len += float(np.sqrt(dq @ dq))
         self._q = q_new
         self.history[:-1] = self.history[1:]
         self.history[-1] = q_new
@@ -176,13 +202,18 @@ class Executor:
 
     def result(self) -> dict:
         c, p = self.config, self.episode.problem
-        status = "fail" if self.status == "running" else self.status
+        status = "timeout" if self.status == "running" else self.status
         return {
             "status": status,
-            "steps": self.steps if status == "success" else c.max_steps,
+            "steps": self.steps if status == "reached" else c.max_steps,
             "steps_run": self.steps,
-            "collision": self.deepest * 1000 > c.collision_depth_mm,
-            "max_penetration_mm": round(self.deepest * 1000, 4),
+            "collision": self.contact_steps > 0,
+            "self_collision": self.self_contact,
+            "contact_steps": self.contact_steps,
+            "max_penetration_mm": _finite(self.deepest * 1000),
+            "max_contact_force_n": _finite(self.max_force, 3),
+            "first_contact": self.first_contact,
+            "first_contact_step": self.first_contact_step,
             "path_length_rad": round(self.path_len, 6),
             "final_joint_error_rad": round(float(np.linalg.norm(self._q - p.q_goal)), 6),
             "final_ee_position_error_mm": _finite(float(np.linalg.norm(self.ee() - p.goal_pose[:3])) * 1000),
@@ -206,7 +237,7 @@ class Executor:
             obs = self.observation()
             t = time.perf_counter()
             try:
-                target = check_action(planner.act(obs), self.arm.limits, self.config.limit_tol)
+                target = self.checked(planner.act(obs))
             except InvalidAction as e:
                 self.status, self.error = "invalid", str(e)
                 break

@@ -1,6 +1,7 @@
 """The expert: OMPL RRTConnect in the 7-D joint space, checked by MuJoCo collisions.
 
-States are checked by ``CollisionChecker``; motions by OMPL's discrete motion validator
+States are checked by ``CollisionChecker`` with ``clearance_m`` (1 cm) to the table
+and obstacles, so the executed arm, which lags its waypoints, still clears them; motions by OMPL's discrete motion validator
 at ``resolution`` (a fraction of the space's extent; the default gives steps of about
 ``check_step`` rad). The solution is simplified (``simplifyMax``, deterministic) and
 resampled to waypoints at most ``waypoint_step`` rad apart.
@@ -16,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness.arm.collision import CollisionChecker
+from harness.arm.collision import CLEARANCE_M, CollisionChecker
 
 
 @dataclass(frozen=True)
@@ -25,6 +26,7 @@ class ExpertConfig:
     check_step: float = 0.01  # rad between collision checks along a motion
     waypoint_step: float = 0.05  # rad between output waypoints
     range_: float = 0.0  # RRTConnect extension length; 0 lets OMPL choose
+    clearance_m: float = CLEARANCE_M  # states must clear the table and obstacles by this much
 
 
 def seed_process(seed: int) -> None:
@@ -41,6 +43,12 @@ def _quiet_ompl() -> None:
 
 
 class Expert:
+    """Plans with ``checker``; build it with ``config.clearance_m`` (``Expert.for_arm`` does)."""
+
+    @classmethod
+    def for_arm(cls, arm, config: ExpertConfig = ExpertConfig()) -> "Expert":
+        return cls(CollisionChecker(arm, config.clearance_m), config)
+
     def __init__(self, checker: CollisionChecker, config: ExpertConfig = ExpertConfig()):
         from ompl import base as ob
 

@@ -7,7 +7,8 @@
 
 solved as a QP per iteration by daqp and integrated on the configuration manifold.
 A solution is accepted within ``pos_tol`` and ``rot_tol_deg`` and only if MuJoCo finds
-it collision-free (arm against table and obstacles, and arm against itself).
+it collision-free, with ``clearance_m`` (1 cm) to the table and obstacles and no contact
+of the arm with itself.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import mink
 import mujoco
 import numpy as np
 
-from harness.arm.collision import CollisionChecker
+from harness.arm.collision import CLEARANCE_M, CollisionChecker
 from harness.arm.scene import ArmModel
 from harness.sim.franka import EE_SITE, FINGERS_OPEN
 
@@ -39,7 +40,8 @@ class IKConfig:
     restarts: int = 6
     seed_noise: float = 0.6
     max_joint_speed: float = np.pi
-    min_obstacle_distance: float = 0.005
+    clearance_m: float = CLEARANCE_M  # a goal must clear the table and obstacles by this much
+    min_obstacle_distance: float = CLEARANCE_M + 0.005
     detection_distance: float = 0.05
 
 
@@ -74,7 +76,7 @@ class GoalIK:
                 minimum_distance_from_collisions=config.min_obstacle_distance,
                 collision_detection_distance=config.detection_distance),
         ]
-        self.checker = CollisionChecker(arm)
+        self.checker = CollisionChecker(arm, config.clearance_m)
 
     def _full(self, q7: np.ndarray) -> np.ndarray:
         q = self.arm.model.qpos0.copy()

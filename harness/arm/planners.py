@@ -21,15 +21,17 @@ class L2Planner:
     def __init__(self, max_step: float = 0.1):
         self.max_step = max_step
         self.limits = arm_joint_limits()
+        self._lo, self._hi = self.limits[:, 0].copy(), self.limits[:, 1].copy()
 
     def reset(self, episode: Episode) -> None:
         pass
 
     def act(self, obs: dict) -> np.ndarray:
-        delta = obs["q_goal"] - obs["q"]
-        n = float(np.linalg.norm(delta))
-        target = obs["q"] + delta * min(1.0, self.max_step / n) if n > 0 else obs["q"].copy()
-        return np.clip(target, self.limits[:, 0], self.limits[:, 1])
+        q = obs["q"]
+        delta = obs["q_goal"] - q
+        n = float(np.sqrt(delta @ delta))
+        target = q + delta * min(1.0, self.max_step / n) if n > 0 else q.copy()
+        return np.minimum(np.maximum(target, self._lo), self._hi)
 
 
 class _Follower:
@@ -65,13 +67,12 @@ class OMPLPlanner(_Follower):
 
     def act(self, obs: dict) -> np.ndarray:
         if self.path is None:
-            from harness.arm.collision import CollisionChecker
             from harness.arm.expert import Expert
             from harness.arm.scene import ArmModel
 
             scene = self.episode.scene
             if self._scene != scene:  # the whole scene, not its id: ids repeat across datasets
-                self._expert = Expert(CollisionChecker(ArmModel.build(scene)))
+                self._expert = Expert.for_arm(ArmModel.build(scene))
                 self._scene = scene
             path, _ = self._expert.plan(obs["q"], obs["q_goal"])
             self.path = path if path is not None else np.stack([obs["q"]])  # no plan: hold still

@@ -14,13 +14,13 @@ from dataclasses import asdict, dataclass, field
 
 import mujoco
 import numpy as np
-import trimesh
 
 from harness.sim.franka import ARM_JOINTS, franka_spec
 
 TABLE_HALF = (0.7, 0.8, 0.025)
 TABLE_CENTER = (0.4, 0.0, -0.025)
 N_CLOUD = 4096
+CONTACT_SAMPLES = 20  # physics steps of contact history: one planning step of the executor
 
 
 @dataclass(frozen=True)
@@ -60,7 +60,10 @@ class Obstacle:
     def top(self) -> float:
         return self.pos[2] + self.half_height
 
-    def trimesh(self) -> trimesh.Trimesh:
+    def trimesh(self):
+        """The obstacle as a ``trimesh.Trimesh`` in the world frame."""
+        import trimesh  # imported here: plan-eval workers never need it
+
         s = self.size
         if self.kind == "box":
             m = trimesh.creation.box(extents=2 * np.asarray(s))
@@ -144,6 +147,8 @@ class ClutterScene:
     def point_cloud(self, n: int = N_CLOUD, seed: int = 0, table_share: float = 0.25) -> np.ndarray:
         """(n, 3) surface points: ``table_share`` on the table top in the obstacle region
         (widened by 0.15 m), the rest on the obstacles, area-weighted."""
+        import trimesh
+
         rng = np.random.default_rng([seed, self.scene_id])
         n_table = int(round(n * table_share))
         c = self.config
@@ -210,9 +215,29 @@ class ArmModel:
     obstacle_geoms: np.ndarray  # table first
     ee_site: int
 
+    @property
+    def is_arm_geom(self) -> np.ndarray:
+        """(ngeom,) bool: the geom belongs to the arm (any body but the world)."""
+        mask = np.zeros(self.model.ngeom, bool)
+        mask[self.arm_geoms] = True
+        return mask
+
+    @property
+    def is_world_geom(self) -> np.ndarray:
+        """(ngeom,) bool: the geom is the table or an obstacle."""
+        mask = np.zeros(self.model.ngeom, bool)
+        mask[self.obstacle_geoms] = True
+        return mask
+
     @classmethod
-    def build(cls, scene: ClutterScene) -> "ArmModel":
-        m = scene.build_spec().compile()
+    def build(cls, scene: ClutterScene, contact_samples: int = CONTACT_SAMPLES) -> "ArmModel":
+        """Compile ``scene`` with the arm's contact sensors (``contact_samples`` readings of
+        history each; see ``harness.arm.contacts``)."""
+        from harness.arm.contacts import add_contact_sensors
+
+        spec = scene.build_spec()
+        add_contact_sensors(spec, contact_samples)
+        m = spec.compile()
         jids = [m.joint(n).id for n in ARM_JOINTS]
         acts = [a for a in range(m.nu) if m.actuator_trnid[a, 0] in jids]
         acts.sort(key=lambda a: jids.index(m.actuator_trnid[a, 0]))

@@ -10,11 +10,11 @@ Keys (batch dims B first):
                  problem_id (B,) int64   [pixels (B, H, W, 3) uint8 with from_pixels=True]
     action       action (B, 7) float64: the next joint target, inside the joint limits
     reward       (B, 1): -||q - q_goal||_2 after the step
-    done         terminated on success (||q - q_goal|| < success_tol) or when MuJoCo reports
+    done         terminated when the goal is reached (||q - q_goal|| < success_tol) or when MuJoCo reports
                  a bad state (status ``unstable``), truncated at max_steps; a finished
                  episode is not stepped further until it is reset
-    info         collision (B, 1) bool: a contact deeper than collision_depth_mm during the
-                 step; penetration_mm (B, 1): the deepest one
+    info         collision (B, 1) bool: the arm penetrated the table, an obstacle or itself
+                 at some physics step of this step; penetration_mm (B, 1): the deepest
 Joint-valued keys are float64, so a module sees exactly what the direct evaluator's
 planner sees.
 """
@@ -99,6 +99,7 @@ class FrankaClutterEnv(EnvBase):
         self._execs: list[Executor | None] = [None] * n
         self._eps: list[Episode | None] = [None] * n
         self._last_pen = np.zeros(n)
+        self._last_hit = np.zeros(n, bool)
         self._set_seed(seed)
 
     @property
@@ -131,7 +132,7 @@ class FrankaClutterEnv(EnvBase):
             "step": stack("step", torch.int64).reshape(*B, 1),
             "scene_id": torch.tensor([e.scene.scene_id for e in self._eps]).reshape(B),
             "problem_id": torch.tensor([e.problem.index for e in self._eps]).reshape(B),
-            "collision": torch.as_tensor(self._last_pen * 1000 > self.config.collision_depth_mm).reshape(*B, 1),
+            "collision": torch.as_tensor(self._last_hit.copy()).reshape(*B, 1),
             "penetration_mm": torch.as_tensor(self._last_pen * 1000, dtype=torch.float32).reshape(*B, 1),
         }
         if self.from_pixels:
@@ -163,7 +164,7 @@ class FrankaClutterEnv(EnvBase):
             ex = Executor(self._arm(ep), self.config)
             ex.start(ep)
             self._execs[i], self._eps[i] = ex, ep
-            self._last_pen[i] = 0.0
+            self._last_pen[i], self._last_hit[i] = 0.0, False
         return self._obs()
 
     def _step(self, tensordict: TensorDict) -> TensorDict:
@@ -180,15 +181,16 @@ class FrankaClutterEnv(EnvBase):
             except InvalidAction as e:
                 raise ValueError(f"FrankaClutterEnv: 'action' of env {i}: {e}") from None
             if ex.status == "running":  # a finished episode waits for its reset
-                self._last_pen[i] = ex.advance(target)
+                got = ex.advance(target)
+                self._last_pen[i], self._last_hit[i] = got.depth_m, got.steps > 0
             else:
-                self._last_pen[i] = 0.0
+                self._last_pen[i], self._last_hit[i] = 0.0, False
         out = self._obs()
         B = self.batch_size
         err = torch.linalg.vector_norm(out["q"] - out["q_goal"], dim=-1).numpy()  # the observed joints
         status = [ex.status for ex in self._execs]
-        ended = np.array([s in ("success", "unstable") for s in status])  # unstable: the sim cannot go on
-        trunc = np.array([s == "fail" for s in status])  # the step limit
+        ended = np.array([s in ("reached", "unstable") for s in status])  # unstable: the sim cannot go on
+        trunc = np.array([s == "timeout" for s in status])  # the step limit
         out["reward"] = torch.as_tensor(-err, dtype=F64).reshape(*B, 1)
         out["terminated"] = torch.as_tensor(ended).reshape(*B, 1)
         out["truncated"] = torch.as_tensor(trunc).reshape(*B, 1)

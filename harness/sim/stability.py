@@ -11,7 +11,8 @@ BAD_STATE_WARNINGS = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQACC,
 
 def bad_state_warning(data: mujoco.MjData) -> str | None:
     """The name of the first bad-state warning MuJoCo has raised in ``data``, or None."""
+    counts = data.warning.number
     for w in BAD_STATE_WARNINGS:
-        if data.warning[w].number:
+        if counts[w]:
             return mujoco.mjtWarning(w).name
     return None
