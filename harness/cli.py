@@ -12,6 +12,7 @@ from harness.results import ResumeMismatch
 from harness.sim.render import RenderError
 
 EXIT_INPUT = 2
+DEFAULT_PROTOCOL = "strict"  # harness.grasp.protocol.DEFAULT, without importing the grasp code here
 
 
 def _params(pairs: list[str]) -> dict:
@@ -59,8 +60,9 @@ def cmd_grasp_eval(args) -> int:
                                          source=args.policy)
     summary = evaluate_file(args.grasps, args.out, _protocol(args), hand=args.hand,
                             workers=args.workers, stats=args.stats, progress=not args.quiet)
-    keys = ("n_grasps", "n_invalid", "n_unstable", "success_rate", "success_rate_by_sigma",
-            "diversity_rad", "penetration_mm_mean", "penetration_mm_mean_success")
+    keys = ("n_grasps", "n_invalid", "n_unstable", "success_rate", "success_rate_pen_ok", "success_rate_within_sigma",
+            "share_within_sigma", "diversity_rad", "penetration_mm_mean", "penetration_mm_mean_success",
+            "self_penetration_mm_mean", "contact_links_mean")
     print(json.dumps({k: summary[k] for k in keys}, indent=2))
     print(f"wrote {args.out}/grasps.jsonl and {args.out}/summary.json", file=sys.stderr)
     return 0
@@ -179,7 +181,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="cmd", required=True)
 
     def protocol_args(sp):
-        sp.add_argument("--protocol", default="scenediffuser", help="scenediffuser (default) or dexgraspbench")
+        sp.add_argument("--protocol", default=DEFAULT_PROTOCOL,
+                        help="strict (default), scenediffuser or dexgraspbench (README: the test protocols)")
         sp.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
                         help="override one protocol parameter, e.g. --param accel=1.0 (repeatable)")
         sp.add_argument("--workers", type=int, default=1, help="parallel worker processes")

@@ -32,7 +32,7 @@ def run_demo(out: str | Path = "results/demo", workers: int = 2, progress: bool 
     check_gl()  # fail before the scoring, not after it
     out = Path(out)
     t0 = time.perf_counter()
-    protocol = get_protocol("scenediffuser")
+    protocol = get_protocol()
     grasps = out / "data" / "test_grasps.npz"
     synthesize(DEMO_OBJECTS, 10, grasps, protocol=protocol, workers=workers, progress=progress)
     g = evaluate_file(grasps, out / "grasp", protocol, workers=workers, progress=progress)

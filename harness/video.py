@@ -18,6 +18,8 @@ def render_grasps(grasps: str | Path, rows: list[int], out: str | Path, protocol
     """The push test of each chosen row, with the push direction and displacement overlaid."""
     from harness.contract import InputError, load_grasp_file, validate_grasp
     from harness.grasp.evaluate import scene_for
+    from harness.grasp.physics import protocol_model
+    from harness.grasp.protocol import DIRECTIONS
     from harness.grasp.push_test import direction_vector, push_test
     from harness.sim.hands import get_hand
 
@@ -32,7 +34,7 @@ def render_grasps(grasps: str | Path, rows: list[int], out: str | Path, protocol
         err = validate_grasp(get_hand(hand_name), q)
         if err:
             raise InputError(f"row {i}: {err}")
-        scene, data = scene_for(hand_name, obj, gf.scales[i])
+        scene, _ = scene_for(hand_name, obj, gf.scales[i])
         cam = camera(GRASP_CAMERAS[view])
         count = [0]
         with Renderer(scene.model, *size) as r:
@@ -41,11 +43,14 @@ def render_grasps(grasps: str | Path, rows: list[int], out: str | Path, protocol
                 if count[0] % every:
                     return
                 pos = d.xpos[scene.object_body]
-                arrows = [] if phase == "settle" else [(pos, 0.08 * direction_vector(phase), (1, 0.85, 0, 1))]
+                pushing = phase in DIRECTIONS
+                arrows = [(pos, 0.08 * direction_vector(phase), (1, 0.85, 0, 1))] if pushing else []
+                label = {"close": "closing", "settle": "holding"}.get(phase, f"push {phase}")
                 frames.append(r.render(d, cam, arrows=arrows, text=[
-                    f"row {i}  {Path(obj).name}", f"{protocol.name}: {'settling' if phase == 'settle' else 'push ' + phase}",
+                    f"row {i}  {Path(obj).name}", f"{protocol.name}: {label}",
                     f"displacement {np.linalg.norm(disp) * 1000:6.1f} mm"]))
-            row = push_test(scene, data, q, protocol, observer=observe)
+            row = push_test(scene, q, protocol, observer=observe)
+            _, data = protocol_model(scene, protocol)
             frames += [r.render(data, cam, text=[f"row {i}  {Path(obj).name}", f"status: {row['status']}",
                                                  f"penetration {row['penetration_mm']:.1f} mm"])] * fps
     return write_video(out, frames, fps)

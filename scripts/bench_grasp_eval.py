@@ -1,15 +1,19 @@
 """Grasp-eval throughput against the physics limit, measured in the same run.
 
-The physics limit is a bare ``mj_step`` loop on the same compiled models, from the
-same grasp states, for the same number of steps as the protocol; the evaluator's
-grasps/s with 1 and 2 workers is reported as a ratio of it (per core).
+The physics limit for N workers is N bare ``mj_step`` loops started together, one per
+core, each over its share of the same rows: the protocol's model, from the state the
+test starts in (after its closing step), with the final closing targets, for the same
+number of steps as the protocol. Two loops on a shared 2-core machine run slower than one
+alone, so N workers are compared with N loops at once, not with N times one loop. The
+limit is measured just before and just after each timed run, and averaged.
 
-    python scripts/bench_grasp_eval.py [--grasps FILE] [--n 200]
+    python scripts/bench_grasp_eval.py [--grasps FILE] [--n 200] [--protocol scenediffuser]
 """
 
 from __future__ import annotations
 
 import argparse
+import multiprocessing as mp
 import tempfile
 import time
 from pathlib import Path
@@ -19,29 +23,50 @@ import numpy as np
 
 from harness.contract import load_grasp_file
 from harness.grasp.evaluate import evaluate_file, scene_for
-from harness.grasp.protocol import get_protocol
+from harness.grasp.physics import protocol_model
+from harness.grasp.protocol import DEFAULT, get_protocol
+from harness.grasp.squeeze import closing
 from harness.grasp.synth import synthesize
 
 
-def physics_limit(gf, protocol) -> float:
-    """Grasps per second of a bare mj_step loop over the same rows."""
-    steps, seconds = 0, 0.0
-    for q, obj in zip(gf.qpos, gf.objects):
-        scene, data = scene_for(gf.hand or "shadow", obj)
-        scene.model.opt.timestep = protocol.timestep
-        scene.set_grasp(data, q, protocol.squeeze, protocol.squeeze_slide)
+def _bare_loop(path: str, indices: list[int], protocol_name: str, barrier, out) -> None:
+    gf, protocol = load_grasp_file(path), get_protocol(protocol_name)
+    starts = []
+    for i in indices:
+        scene, _ = scene_for(gf.hand or "shadow", gf.objects[i])
+        m, d = protocol_model(scene, protocol)
+        scene.set_grasp(d, gf.qpos[i], model=m)
+        plan = closing(scene, d, gf.qpos[i], protocol)
+        starts.append((scene, m, d, gf.qpos[i], plan))
+    barrier.wait()
+    seconds = 0.0
+    for scene, m, d, q, plan in starts:
+        scene.set_grasp(d, q, joints=plan.start, targets=plan.targets[-1][0], model=m)
         t = time.perf_counter()
-        mujoco.mj_step(scene.model, data, protocol.total_steps)
+        mujoco.mj_step(m, d, protocol.total_steps)
         seconds += time.perf_counter() - t
-        steps += protocol.total_steps
-    return steps / seconds / protocol.total_steps
+    out.put(len(starts) / seconds)
+
+
+def physics_limit(path: Path, n_rows: int, protocol_name: str, n_loops: int) -> float:
+    """Grasps per second of ``n_loops`` bare loops running at the same time (summed)."""
+    ctx = mp.get_context("spawn")
+    barrier, out = ctx.Barrier(n_loops), ctx.Queue()
+    procs = [ctx.Process(target=_bare_loop, args=(str(path), list(range(k, n_rows, n_loops)), protocol_name,
+                                                  barrier, out)) for k in range(n_loops)]
+    for p in procs:
+        p.start()
+    rates = [out.get() for _ in procs]
+    for p in procs:
+        p.join()
+    return sum(rates)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--grasps", type=Path, default=None, help="grasp file (default: made by the data engine)")
     ap.add_argument("--n", type=int, default=200, help="rows to time")
-    ap.add_argument("--protocol", default="scenediffuser")
+    ap.add_argument("--protocol", default=DEFAULT)
     args = ap.parse_args()
     protocol = get_protocol(args.protocol)
     with tempfile.TemporaryDirectory() as tmp:
@@ -56,19 +81,17 @@ def main() -> None:
         f = tmp / "rows.npz"
         np.savez(f, qpos=np.array([gf.qpos[i] for i in idx]), object=np.array([gf.objects[i] for i in idx]),
                  hand=np.asarray(gf.hand or "shadow"))
-        rows = load_grasp_file(f)
-        limit = physics_limit(rows, protocol)
-        rates = {}
+        rates, limits = {}, {}
         for w in (1, 2):
+            before = physics_limit(f, len(idx), args.protocol, w)
             t = time.perf_counter()
             evaluate_file(f, tmp / f"out{w}", protocol, workers=w, progress=False)
             rates[w] = len(idx) / (time.perf_counter() - t)
-        limit2 = physics_limit(rows, protocol)  # again, to bracket machine noise
-        lim = (limit + limit2) / 2
+            limits[w] = (before + physics_limit(f, len(idx), args.protocol, w)) / 2
         print(f"rows: {len(idx)}   steps per grasp: {protocol.total_steps}   protocol: {protocol.name}")
-        print(f"physics limit (bare mj_step, 1 core): {lim:7.2f} grasps/s  ({limit:.2f}, {limit2:.2f})")
-        for w, r in rates.items():
-            print(f"grasp-eval --workers {w}:            {r:7.2f} grasps/s   ratio per core: {r / w / lim:.2f}")
+        for w in (1, 2):
+            print(f"physics limit, {w} bare loop(s) at once: {limits[w]:7.2f} grasps/s")
+            print(f"grasp-eval --workers {w}:             {rates[w]:7.2f} grasps/s   ratio: {rates[w] / limits[w]:.2f}")
 
 
 if __name__ == "__main__":

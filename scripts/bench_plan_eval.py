@@ -31,14 +31,15 @@ from harness.arm.expert import Expert
 from harness.arm.scene import ArmModel
 
 
-def _bare_loop(root: str, rows: list[dict], config: dict, barrier, out) -> None:
-    """Planning steps per second of a bare mj_step loop over ``rows`` (physics only)."""
+def _bare_loop(root: str, rows: list[dict], config: dict, barrier, out, sensors: bool = False) -> None:
+    """Planning steps per second of a bare mj_step loop over ``rows`` (physics only, or with
+    the contact sensors that check every physics step)."""
     cfg = ExecConfig(**config)
     models: dict[int, tuple] = {}
     for sid in {r["scene_id"] for r in rows}:
         scene, _ = load_scene(root, sid)
         arm = ArmModel.build(scene)
-        m = scene.build_spec().compile()  # the same physics, no contact sensors
+        m = arm.model if sensors else scene.build_spec().compile()  # the same physics
         models[sid] = (m, mujoco.MjData(m), arm, load_problems(root, sid))
     barrier.wait()
     steps, seconds = 0, 0.0
@@ -56,12 +57,13 @@ def _bare_loop(root: str, rows: list[dict], config: dict, barrier, out) -> None:
     out.put(steps / seconds)
 
 
-def physics_limit(root: Path, rows: list[dict], config: ExecConfig, n_loops: int) -> float:
+def physics_limit(root: Path, rows: list[dict], config: ExecConfig, n_loops: int, sensors: bool = False) -> float:
     """Planning steps per second of ``n_loops`` bare loops running at the same time (summed)."""
     ctx = mp.get_context("spawn")
     barrier, out = ctx.Barrier(n_loops), ctx.Queue()
     shares = [rows[i::n_loops] for i in range(n_loops)]
-    procs = [ctx.Process(target=_bare_loop, args=(str(root), s, config.to_dict(), barrier, out)) for s in shares]
+    procs = [ctx.Process(target=_bare_loop, args=(str(root), s, config.to_dict(), barrier, out, sensors))
+             for s in shares]
     for p in procs:
         p.start()
     rates = [out.get() for _ in procs]
@@ -91,6 +93,9 @@ def main() -> None:
             evaluate_planner("l2", root, args.split, tmp / f"l2_{w}", config, workers=w, progress=False)
             rates[w] = sum(r["steps_run"] for r in rows) / (time.perf_counter() - t)
             limits[w] = (before + physics_limit(root, rows, config, w)) / 2
+        bare = physics_limit(root, rows, config, 1)
+        checked = physics_limit(root, rows, config, 1, sensors=True)
+        bare = (bare + physics_limit(root, rows, config, 1)) / 2
         n_plans, t_plan = 0, 0.0
         for sid in scene_ids(root, args.split):
             scene, _ = load_scene(root, sid)
@@ -106,6 +111,7 @@ def main() -> None:
         print(f"physics limit, {w} bare loop(s) at once: {limits[w]:9.1f} planning steps/s")
         print(f"plan-eval l2 --workers {w}:            {rates[w]:9.1f} planning steps/s   "
               f"ratio: {rates[w] / limits[w]:.2f}")
+    print(f"cost of the contact check at every physics step (1 loop): {bare / checked:.3f}x the bare loop's time")
     print(f"expert (OMPL RRTConnect + simplify):   {n_plans / t_plan:9.2f} plans/s  ({n_plans} plans, 1 core)")
 
 

@@ -52,7 +52,7 @@ def test_specs_pass_under_parallel_and_serial_env():
 
 
 def test_grasp_env_gives_the_evaluators_numbers(known_good, tmp_path):
-    s = evaluate_file(known_good, tmp_path / "direct", get_protocol("scenediffuser"), progress=False)
+    s = evaluate_file(known_good, tmp_path / "direct", get_protocol(), progress=False)
     rows = [json.loads(x) for x in (tmp_path / "direct" / "grasps.jsonl").read_text().splitlines()]
     objects = GraspFilePlayer(known_good).episode_objects
     env = GraspEnv(objects=objects, batch_size=(len(rows),))

@@ -17,7 +17,7 @@ from harness.results import ResumeMismatch
 from harness.sim.hands import get_hand
 from harness.sim.transforms import matrix_to_rot6d, rot6d_to_matrix
 
-P = get_protocol("scenediffuser")
+P = get_protocol()  # strict, the default
 
 
 def rows(d):
@@ -27,8 +27,8 @@ def rows(d):
 def test_known_good_grasps_succeed_again(known_good, tmp_path):
     s = evaluate_file(known_good, tmp_path / "ev", P, progress=False,
                       stats=known_good.with_name("good.stats.json"))
-    assert s["n_grasps"] >= 3 and s["success_rate"] == 1.0
-    assert s["success_rate_by_sigma"]["3"] <= s["success_rate_by_sigma"]["all"] == 1.0
+    assert s["n_grasps"] >= 3 and s["success_rate"] == 1.0 and s["success_rate_pen_ok"] == 1.0
+    assert s["share_success_within_sigma"]["3"] <= s["share_success_within_sigma"]["all"] == 1.0
     assert s["penetration_mm_mean_success"] < 3.0
     assert set(s["per_object"]) <= {"box_00", "union_03"}
 
@@ -55,7 +55,10 @@ def test_palm_pushed_into_object_reports_penetration(known_good, tmp_path):
     q[:3] -= palm_point  # the palm's grasp point now sits at the object's centre
     f = write_grasps(tmp_path / "deep.npz", [q], [gf.objects[0]], "shadow")
     s = evaluate_file(f, tmp_path / "ev", P, progress=False)
-    assert s["penetration_mm_mean"] > 10.0
+    assert s["penetration_mm_mean"] > 10.0 and s["success_rate_pen_ok"] == 0.0
+    dex = evaluate_file(f, tmp_path / "dex", get_protocol("dexgraspbench"), progress=False)
+    assert dex["success_rate"] == 0.0  # DexGraspBench fails a pre-grasp deeper than 10 mm at once
+    assert "pre-grasp penetration" in rows(tmp_path / "dex")[0]["error"]
 
 
 def _pinch(offset=0.0):
@@ -107,7 +110,7 @@ def test_killed_run_resumes_to_the_same_summary(known_good, tmp_path):
 
 def test_resume_refuses_a_different_input(known_good, tmp_path):
     evaluate_file(known_good, tmp_path / "ev", P, progress=False)
-    other = get_protocol("scenediffuser", accel=1.0)
+    other = get_protocol("strict", accel=1.0)
     assert main([ "grasp-eval", str(known_good), "--out", str(tmp_path / "ev"), "--param", "accel=1.0", "--quiet"]) == 2
     with pytest.raises(Exception, match="different run"):
         evaluate_file(known_good, tmp_path / "ev", other, progress=False)
@@ -176,7 +179,7 @@ def test_unreadable_file_exits_2(tmp_path, capsys):
 def test_blow_up_is_unstable_never_success(known_good):
     gf = load_grasp_file(known_good)
     scene, data = scene_for("shadow", gf.objects[0])
-    row = push_test(scene, data, gf.qpos[0], get_protocol("scenediffuser", max_speed=1e-9))
+    row = push_test(scene, gf.qpos[0], get_protocol("strict", max_speed=1e-9))
     assert row["status"] == "unstable" and "max_speed" in row["error"]
     # A push strong enough to throw the object away is a failed grasp, not a blow-up.
     # (At 100 m/s^2 for 0.83 s it leaves at ~80 m/s, beyond max_speed.)
@@ -184,14 +187,14 @@ def test_blow_up_is_unstable_never_success(known_good):
     for q, obj in zip(gf.qpos, gf.objects):
         sc, dt = scene_for("shadow", obj)
         for d in ("-x", "+z"):
-            r = push_test(sc, dt, q, get_protocol("scenediffuser", accel=100.0, directions=(d,)))
+            r = push_test(sc, q, get_protocol("strict", accel=100.0, directions=(d,)))
             assert r["status"] in ("success", "fail"), r["error"]
             assert r["status"] != "success" or r["displacement_mm"][d] < 20
             if r["displacement_mm"].get(d, 0) > 1000:
                 thrown.append(r["status"])
     assert thrown and set(thrown) == {"fail"}
     # A real blow-up: a huge push at a 50 ms step makes MuJoCo itself give up.
-    row = push_test(scene, data, gf.qpos[0], get_protocol("scenediffuser", timestep=0.05, accel=1000.0))
+    row = push_test(scene, gf.qpos[0], get_protocol("strict", timestep=0.05, accel=1000.0))
     assert row["status"] == "unstable" and "mjWARN_BADQACC" in row["error"]
 
 
@@ -199,9 +202,9 @@ def test_reset_between_makes_each_push_start_from_the_settled_grasp(known_good):
     gf = load_grasp_file(known_good)
     scene, data = scene_for("shadow", gf.objects[0])
     q = gf.qpos[0]
-    all_six = push_test(scene, data, q, get_protocol("dexgraspbench"))["displacement_mm"]
-    alone = push_test(scene, data, q, get_protocol("dexgraspbench", directions=("-y",)))["displacement_mm"]
-    chained = push_test(scene, data, q, get_protocol("dexgraspbench", reset_between=False))["displacement_mm"]
+    all_six = push_test(scene, q, get_protocol("dexgraspbench"))["displacement_mm"]
+    alone = push_test(scene, q, get_protocol("dexgraspbench", directions=("-y",)))["displacement_mm"]
+    chained = push_test(scene, q, get_protocol("dexgraspbench", reset_between=False))["displacement_mm"]
     assert all_six["-y"] == alone["-y"]
     assert chained["-y"] != all_six["-y"]
 
@@ -209,7 +212,7 @@ def test_reset_between_makes_each_push_start_from_the_settled_grasp(known_good):
 def test_dexgraspbench_preset_measures_rotation(known_good):
     gf = load_grasp_file(known_good)
     scene, data = scene_for("shadow", gf.objects[0])
-    row = push_test(scene, data, gf.qpos[0], get_protocol("dexgraspbench"))
+    row = push_test(scene, gf.qpos[0], get_protocol("dexgraspbench"))
     assert row["status"] in ("success", "fail") and set(row["rotation_deg"]) == {"+x", "-x", "+y", "-y", "+z", "-z"}
 
 
@@ -238,10 +241,10 @@ def test_broken_finger_coupling_is_measured_not_rejected(known_good):
     q = np.array(gf.qpos[0])
     ff1, ff0 = 9 + 4, 9 + 5  # FFJ1, FFJ0: the tendon holds FFJ0 near 1.14 * FFJ1
     q[ff1], q[ff0] = 0.0, 1.5
-    row = push_test(scene, data, q, P)
+    row = push_test(scene, q, P)
     assert row["status"] in ("success", "fail") and abs(row["coupling_rad"] - (1.5 - 0.001 / 0.00705)) < 1e-3
     names = list(scene.hand.joint_names)
     for f in ("FF", "MF", "RF", "LF"):
         j1, j0 = 9 + names.index(f"robot0:{f}J1"), 9 + names.index(f"robot0:{f}J0")
         q[j0] = min(q[j1] * 0.00805 / 0.00705, 1.5707)
-    assert push_test(scene, data, q, P)["coupling_rad"] < 0.15  # within the tendon, up to the J0 limit
+    assert push_test(scene, q, P)["coupling_rad"] < 0.15  # within the tendon, up to the J0 limit

@@ -53,11 +53,11 @@ def test_user_mesh_is_decomposed_cached_and_evaluated(tmp_path, monkeypatch):
     q[:3] = [0.0, 0.0, 0.3]
     q[3:9] = [1, 0, 0, 0, 1, 0]
     f = write_grasps(tmp_path / "ring.npz", [q], [str(path)], "shadow")
-    s = evaluate_file(f, tmp_path / "ev", get_protocol("scenediffuser"), progress=False)
+    s = evaluate_file(f, tmp_path / "ev", get_protocol(), progress=False)
     assert s["n_invalid"] == 0 and s["success_rate"] == 0.0  # a hand 30 cm away holds nothing
     scene, _ = scene_for("shadow", str(path))
     trimesh.creation.box(extents=[0.01, 0.01, 0.01]).export(path)  # the file changes on disk
     fresh, _ = scene_for("shadow", str(path))
     assert fresh is not scene and fresh.obj.depth(np.array([[0.025, 0.0, 0.0]]))[0] < 0  # no ring wall there now
     with pytest.raises(ResumeMismatch):
-        evaluate_file(f, tmp_path / "ev", get_protocol("scenediffuser"), progress=False)
+        evaluate_file(f, tmp_path / "ev", get_protocol(), progress=False)

@@ -27,7 +27,7 @@ from torchrl.envs import EnvBase
 from harness.contract import validate_grasp
 from harness.envs.pixels import RendererCache
 from harness.grasp.evaluate import evaluate_grasp, scene_for
-from harness.grasp.protocol import DIRECTIONS, PushProtocol, get_protocol
+from harness.grasp.protocol import DEFAULT, DIRECTIONS, PushProtocol, get_protocol
 from harness.sim.hands import get_hand
 from harness.sim.objects import object_names, resolve_object
 
@@ -41,7 +41,7 @@ def done_spec(B: torch.Size) -> Composite:
 
 class GraspEnv(EnvBase):
     def __init__(self, objects: str | list[str] = "test", hand: str = "shadow",
-                 protocol: str | PushProtocol = "scenediffuser", n_points: int = 2048,
+                 protocol: str | PushProtocol = DEFAULT, n_points: int = 2048,
                  batch_size=(), from_pixels: bool = False, pixels_shape: tuple[int, int] = (240, 320),
                  camera: str = "corner", seed: int | None = 0, device="cpu"):
         super().__init__(batch_size=torch.Size(batch_size), device=device)

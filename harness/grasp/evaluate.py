@@ -49,8 +49,8 @@ def scene_for(hand_name: str, obj_ref: str, scale: float = 1.0) -> tuple[GraspSc
 
 
 def evaluate_grasp(hand_name: str, obj_ref: str, scale: float, q: np.ndarray, protocol: PushProtocol) -> dict:
-    scene, data = scene_for(hand_name, obj_ref, scale)
-    return push_test(scene, data, q, protocol)
+    scene, _ = scene_for(hand_name, obj_ref, scale)
+    return push_test(scene, q, protocol)
 
 
 def _task(args) -> dict:
@@ -164,7 +164,7 @@ def evaluate_file(
     finally:
         bar.close()
     rows = store.finalize()
-    summary = summarize(rows, has_stats=st is not None)
+    summary = summarize(rows, has_stats=st is not None, max_penetration_mm=protocol.max_penetration_mm)
     summary.update(protocol=protocol.to_dict(), hand=hand_name, input=str(grasps),
                    stats=st["path"] if st else None)
     write_json(Path(out) / "summary.json", summary)

@@ -1,17 +1,30 @@
 """Grasp benchmark metrics, computed from result rows alone.
 
-success_rate            successes / all grasps (invalid and unstable rows count as failures)
-success_rate_by_sigma   k in {1, 2, 3}: share of all grasps that succeed *and* have every
-                        joint within k sigma of the training mean (SceneDiffuser, appendix);
-                        "all" equals success_rate. None when no stats file was given.
-diversity_rad           per object: the standard deviation of each joint over its successful
-                        grasps, averaged over joints; then averaged over objects with at least
-                        two successes. The root pose is ignored, as in the paper.
-coupling_rad_mean       mean over evaluated grasps of how far the tendon-coupled joints
-                        (Shadow J0 with J1) break their coupling at the grasp pose; the
-                        tendon resolves it during settling, as in the original test.
-penetration_mm_mean     mean over evaluated (non-invalid) grasps of the maximum depth of the
-                        hand surface inside the object at the grasp pose.
+Let N be all grasps, S the successes, W_k the grasps whose joints all lie within k sigma
+of the training mean (every joint j: |q_j - mu_j| <= k sigma_j; a row's ``sigma_level`` is
+the smallest such k), and P the grasps whose penetration is at most ``max_penetration_mm``.
+
+success_rate                 |S| / |N| (invalid and unstable rows count as failures)
+success_rate_pen_ok          |S and P| / |N|: success with penetration at most the cap
+success_rate_within_sigma    k in {1, 2, 3}: |S and W_k| / |W_k|, the success rate among the
+                             grasps within k sigma (None where W_k is empty); "all": |S|/|N|.
+                             SceneDiffuser's Table 3 fits this reading: its sigma columns
+                             need not rise with k and can exceed "all".
+share_within_sigma           k in {1, 2, 3}: |W_k| / |N|
+share_success_within_sigma   k in {1, 2, 3}: |S and W_k| / |N|, the share of all grasps that
+                             succeed within k sigma (never above "all"); "all": |S| / |N|.
+                             It equals success_rate_within_sigma x share_within_sigma.
+                             All three are None when no stats file was given.
+diversity_rad                per object: the standard deviation of each joint over its successful
+                             grasps, averaged over joints; then averaged over objects with at least
+                             two successes. The root pose is ignored, as in the paper.
+penetration_mm_mean          mean over evaluated (non-invalid) grasps of the maximum depth of the
+                             hand surface inside the object at the grasp pose (and over S).
+self_penetration_mm_mean     mean over evaluated grasps of the deepest overlap of two hand links.
+contact_links_mean           mean over evaluated grasps of the hand links within 2 mm of the object.
+coupling_rad_mean            mean over evaluated grasps of how far the tendon-coupled joints
+                             (Shadow J0 with J1) break their coupling at the grasp pose; the
+                             tendon resolves it during the test, as in the original test.
 """
 
 from __future__ import annotations
@@ -19,6 +32,8 @@ from __future__ import annotations
 import numpy as np
 
 from harness.results import mean_or_none
+
+SIGMA_LEVELS = (1, 2, 3)
 
 
 def _diversity(rows: list[dict]) -> float | None:
@@ -28,10 +43,19 @@ def _diversity(rows: list[dict]) -> float | None:
     return float(np.std(np.asarray(q), axis=0).mean())
 
 
-def summarize(rows: list[dict], has_stats: bool) -> dict:
+def _within(r: dict, k: int) -> bool:
+    return r.get("sigma_level") is not None and r["sigma_level"] <= k
+
+
+def _pen_ok(r: dict, cap_mm: float) -> bool:
+    return r["status"] == "success" and r.get("penetration_mm") is not None and r["penetration_mm"] <= cap_mm
+
+
+def summarize(rows: list[dict], has_stats: bool, max_penetration_mm: float) -> dict:
     n = len(rows)
     succ = [r for r in rows if r["status"] == "success"]
     evaluated = [r for r in rows if r["status"] != "invalid"]
+    rate = lambda k: k / n if n else None  # noqa: E731
     by_obj: dict[str, list[dict]] = {}
     for r in rows:
         by_obj.setdefault(r["object"], []).append(r)
@@ -42,27 +66,36 @@ def summarize(rows: list[dict], has_stats: bool) -> dict:
             "n_grasps": len(rs),
             "n_success": len(ok),
             "success_rate": len(ok) / len(rs),
+            "success_rate_pen_ok": sum(_pen_ok(r, max_penetration_mm) for r in rs) / len(rs),
             "penetration_mm_mean": mean_or_none(r.get("penetration_mm") for r in rs),
             "diversity_rad": _diversity(rs),
         }
-    by_sigma: dict[str, float | None] = {}
-    for k in (1, 2, 3):
-        by_sigma[str(k)] = (
-            sum(1 for r in succ if r.get("sigma_level") is not None and r["sigma_level"] <= k) / n
-            if has_stats and n else None
-        )
-    by_sigma["all"] = len(succ) / n if n else None
+    within: dict[str, float | None] = {}
+    share: dict[str, float | None] = {}
+    share_succ: dict[str, float | None] = {}
+    for k in SIGMA_LEVELS:
+        w = [r for r in rows if _within(r, k)]
+        within[str(k)] = (sum(r["status"] == "success" for r in w) / len(w)) if has_stats and w else None
+        share[str(k)] = rate(len(w)) if has_stats else None
+        share_succ[str(k)] = rate(sum(r["status"] == "success" for r in w)) if has_stats else None
+    within["all"] = share_succ["all"] = rate(len(succ))
     divs = [v["diversity_rad"] for v in per_object.values()]
     return {
         "n_grasps": n,
         "n_invalid": sum(1 for r in rows if r["status"] == "invalid"),
         "n_unstable": sum(1 for r in rows if r["status"] == "unstable"),
         "n_success": len(succ),
-        "success_rate": len(succ) / n if n else None,
-        "success_rate_by_sigma": by_sigma,
+        "success_rate": rate(len(succ)),
+        "success_rate_pen_ok": rate(sum(_pen_ok(r, max_penetration_mm) for r in rows)),
+        "max_penetration_mm": max_penetration_mm,
+        "success_rate_within_sigma": within,
+        "share_within_sigma": share,
+        "share_success_within_sigma": share_succ,
         "diversity_rad": mean_or_none(divs),
         "penetration_mm_mean": mean_or_none(r.get("penetration_mm") for r in evaluated),
-        "coupling_rad_mean": mean_or_none(r.get("coupling_rad") for r in evaluated),
         "penetration_mm_mean_success": mean_or_none(r.get("penetration_mm") for r in succ),
+        "self_penetration_mm_mean": mean_or_none(r.get("self_penetration_mm") for r in evaluated),
+        "contact_links_mean": mean_or_none(r.get("contact_links") for r in evaluated),
+        "coupling_rad_mean": mean_or_none(r.get("coupling_rad") for r in evaluated),
         "per_object": per_object,
     }

@@ -1,10 +1,13 @@
 """One grasp under one push protocol: the physics of the benchmark.
 
-    reset -> set grasp (mocap root, joint qpos, PD targets = q + squeeze)
-          -> measure penetration at the grasp pose
-          -> settle -> for each direction d: [reset to settled state]
-                                             apply F = m * accel * d at the object's COM
-                                             track displacement and rotation
+    model, data <- the scene under the protocol's physics (harness.grasp.physics)
+    set the grasp pose -> measure penetration, self-penetration and links in contact
+    closing <- the protocol's squeeze mode (harness.grasp.squeeze)
+    reset to the closing's start -> [pre-grasp penetration check]
+    track each closing target -> hold ``settle_s``
+    for each direction d: [reset to the held state]
+                          apply F = m * accel * d at the centre of mass or the body origin
+                          track the displacement and rotation of the measured point
 
 A row is ``unstable`` when MuJoCo reports bad qacc/qpos/qvel, the state turns
 non-finite, or a speed exceeds ``protocol.max_speed``; it is never a success.
@@ -17,12 +20,14 @@ from typing import Callable
 import mujoco
 import numpy as np
 
+from harness.grasp.physics import protocol_model
 from harness.grasp.protocol import PushProtocol
+from harness.grasp.squeeze import closing
 from harness.sim.scene import GraspScene
 from harness.sim.stability import bad_state_warning
 
 _AXES = {"x": 0, "y": 1, "z": 2}
-
+_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
 Observer = Callable[[mujoco.MjData, str, np.ndarray], None]
 
@@ -46,77 +51,129 @@ def _check(data: mujoco.MjData, protocol: PushProtocol, max_speed: float) -> Non
         raise Unstable(f"speed {max_speed:.1f} exceeds max_speed {protocol.max_speed} by t={data.time:.3f}s")
 
 
-def _run(scene: GraspScene, data: mujoco.MjData, n: int, protocol: PushProtocol,
-         observer: Observer | None = None, phase: str = "") -> tuple[float, float]:
-    """Step n times; return the max displacement (m) and rotation (deg) from the start.
+class _Run:
+    """Steps one test, tracking the measured point against a reference pose."""
 
-    Pose and speed are sampled every ``check_every`` steps; MuJoCo's warning counters
-    and finiteness, which persist, are checked once at the end.
-    """
-    m, b = scene.model, scene.object_body
-    p0, q0 = data.xpos[b].copy(), data.xquat[b].copy()
-    # The pushed object may fly off at up to accel * (push time) under the protocol's own
-    # force: that is a failed grasp, not a blow-up, so its linear speed gets that allowance.
-    lin = np.arange(scene.object_dof, scene.object_dof + 3)
-    rest = np.setdiff1d(np.arange(m.nv), lin)
-    free_flight = protocol.accel * protocol.push_s * len(protocol.directions)
-    max_d = max_speed = 0.0
-    min_dot = 1.0
-    done = 0
-    while done < n:
-        k = min(protocol.check_every, n - done)
-        mujoco.mj_step(m, data, k)
-        done += k
-        max_d = max(max_d, float(np.linalg.norm(data.xpos[b] - p0)))
-        if observer is not None:
-            observer(data, phase, data.xpos[b] - p0)
-        min_dot = min(min_dot, abs(float(data.xquat[b] @ q0)))
-        speed = max(float(np.abs(data.qvel[rest]).max(initial=0.0)),
-                    float(np.linalg.norm(data.qvel[lin])) - free_flight)
-        if not speed <= protocol.max_speed:  # also true for NaN
-            max_speed = speed if np.isfinite(speed) else np.inf
-            break
-        max_speed = max(max_speed, speed)
-    _check(data, protocol, max_speed)
-    return max_d, float(np.degrees(2 * np.arccos(min(1.0, min_dot))))
+    def __init__(self, scene: GraspScene, model: mujoco.MjModel, data: mujoco.MjData, protocol: PushProtocol,
+                 observer: Observer | None):
+        self.scene, self.m, self.d, self.p, self.observer = scene, model, data, protocol, observer
+        b = scene.object_body
+        self.point = data.xipos[b] if protocol.measure_at == "com" else data.xpos[b]  # live views
+        lin = np.arange(scene.object_dof, scene.object_dof + 3)
+        self.lin, self.rest = lin, np.setdiff1d(np.arange(model.nv), lin)
+        # The pushed object may fly off at up to accel * (push time) under the protocol's own
+        # force: that is a failed grasp, not a blow-up, so its linear speed gets that allowance.
+        self.free_flight = protocol.accel * protocol.push_s * len(protocol.directions)
+        self.force = np.zeros(3)
+
+    def pose(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.point.copy(), self.d.xquat[self.scene.object_body].copy()
+
+    def _apply_force(self) -> None:
+        b = self.scene.object_body
+        self.d.xfrc_applied[b, :3] = self.force
+        if self.p.force_at == "origin":  # xfrc_applied acts at the COM: add the moment of the offset
+            self.d.xfrc_applied[b, 3:] = np.cross(self.d.xpos[b] - self.d.xipos[b], self.force)
+
+    def steps(self, n: int, phase: str, ref: tuple[np.ndarray, np.ndarray]) -> tuple[float, float]:
+        """Step n times; return the displacement (m) and rotation (deg) of the measured point
+        from ``ref``: the largest over the checks or the final one (``protocol.displacement``)."""
+        p, d = self.p, self.d
+        p0, q0 = ref
+        worst_d, worst_dot, max_speed = 0.0, 1.0, 0.0
+        cur_d, cur_dot = 0.0, 1.0
+        done = 0
+        while done < n:
+            k = min(p.check_every, n - done)
+            self._apply_force()
+            mujoco.mj_step(self.m, d, k)
+            done += k
+            disp = self.point - p0
+            cur_d = float(np.linalg.norm(disp))
+            cur_dot = abs(float(d.xquat[self.scene.object_body] @ q0))
+            worst_d, worst_dot = max(worst_d, cur_d), min(worst_dot, cur_dot)
+            if self.observer is not None:
+                self.observer(d, phase, disp)
+            speed = max(float(np.abs(d.qvel[self.rest]).max(initial=0.0)),
+                        float(np.linalg.norm(d.qvel[self.lin])) - self.free_flight)
+            if not speed <= p.max_speed:  # also true for NaN
+                max_speed = speed if np.isfinite(speed) else np.inf
+                break
+            max_speed = max(max_speed, speed)
+        _check(d, p, max_speed)
+        dist, dot = (worst_d, worst_dot) if p.displacement == "max" else (cur_d, cur_dot)
+        return dist, float(np.degrees(2 * np.arccos(min(1.0, dot))))
 
 
-def push_test(scene: GraspScene, data: mujoco.MjData, grasp: np.ndarray, protocol: PushProtocol,
-              observer: Observer | None = None) -> dict:
+def _hand_object_depth_mm(scene: GraspScene, data: mujoco.MjData) -> float:
+    """Deepest hand-object contact MuJoCo finds now (0 if none)."""
+    n = data.ncon
+    if n == 0:
+        return 0.0
+    g1, g2, dist = data.contact.geom1[:n], data.contact.geom2[:n], data.contact.dist[:n]
+    obj = np.isin(g1, scene.object_geoms) != np.isin(g2, scene.object_geoms)
+    return float(max(0.0, -dist[obj].min(initial=0.0)) * 1000)
+
+
+def push_test(scene: GraspScene, grasp: np.ndarray, protocol: PushProtocol, observer: Observer | None = None) -> dict:
     """Run the protocol on one (validated) grasp vector. Returns the row's measured fields.
 
     ``observer(data, phase, displacement)``, if given, is called every ``check_every``
-    steps with the phase ("settle" or a direction) and the object's displacement from
-    the start of that phase; it must not change ``data`` (video uses it).
+    steps with the phase ("close", "settle" or a direction) and the measured point's
+    displacement from its reference; it must not change ``data`` (video uses it).
     """
-    m = scene.model
-    m.opt.timestep = protocol.timestep
-    m.opt.gravity[:] = protocol.gravity
-    scene.set_grasp(data, grasp, protocol.squeeze, protocol.squeeze_slide)
-    row: dict = {"penetration_mm": round(scene.penetration_mm(data), 4),
+    p = protocol
+    m, d = protocol_model(scene, p)
+    scene.set_grasp(d, grasp, model=m)
+    row: dict = {"penetration_mm": round(scene.penetration_mm(d), 4),
+                 "self_penetration_mm": round(scene.self_penetration_mm(d), 4),
+                 "contact_links": scene.contact_links(d),
                  "coupling_rad": round(scene.coupling_rad(np.asarray(grasp[9:], float)), 4)}
-    disp, rot = {}, {}
+    plan = closing(scene, d, grasp, p)
+    scene.set_grasp(d, grasp, joints=plan.start, targets=plan.targets[0][0], model=m)
+    disp: dict = {}
+    rot: dict = {}
+    if p.pregrasp_max_penetration_mm is not None:
+        depth = _hand_object_depth_mm(scene, d)
+        if depth > p.pregrasp_max_penetration_mm:
+            row.update(status="fail", displacement_mm=disp, rotation_deg=rot, settle_mm=None,
+                       error=f"pre-grasp penetration {depth:.1f} mm > {p.pregrasp_max_penetration_mm} mm")
+            return row
+    run = _Run(scene, m, d, p, observer)
+    initial = run.pose()
+    limit_mm = p.max_displacement_m * 1000
     try:
-        settle_d, settle_r = _run(scene, data, protocol.settle_steps, protocol, observer, "settle")
+        settle_d = settle_r = 0.0
+        for targets, n in plan.targets:
+            scene.set_targets(d, targets)
+            if n:
+                dd, rr = run.steps(n, "close", initial)
+                settle_d, settle_r = max(settle_d, dd), max(settle_r, rr)
+        dd, rr = run.steps(p.settle_steps, "settle", initial)
+        settle_d, settle_r = max(settle_d, dd), max(settle_r, rr)
         row["settle_mm"] = round(settle_d * 1000, 4)
-        settled = np.empty(mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS))
-        mujoco.mj_getState(m, data, settled, mujoco.mjtState.mjSTATE_FULLPHYSICS)
-        force = scene.object_mass * protocol.accel
-        for d in protocol.directions:
-            if protocol.reset_between:
-                mujoco.mj_setState(m, data, settled, mujoco.mjtState.mjSTATE_FULLPHYSICS)
-                mujoco.mj_forward(m, data)
-            data.xfrc_applied[scene.object_body, :3] = force * direction_vector(d)
-            dd, rr = _run(scene, data, protocol.push_steps, protocol, observer, d)
-            data.xfrc_applied[scene.object_body, :3] = 0.0
-            disp[d], rot[d] = round(dd * 1000, 4), round(rr, 4)
+        held = np.empty(mujoco.mj_stateSize(m, _STATE))
+        mujoco.mj_getState(m, d, held, _STATE)
+        for direction in p.directions:
+            if p.reset_between:
+                mujoco.mj_setState(m, d, held, _STATE)
+                mujoco.mj_forward(m, d)
+            ref = initial if p.reference == "initial" else run.pose()
+            run.force = scene.object_mass_in(m) * p.accel * direction_vector(direction)
+            dd, rr = run.steps(p.push_steps, direction, ref)
+            run.force = np.zeros(3)
+            d.xfrc_applied[scene.object_body] = 0.0
+            disp[direction], rot[direction] = round(dd * 1000, 4), round(rr, 4)
     except Unstable as e:
         row.update(status="unstable", displacement_mm=disp, rotation_deg=rot, error=str(e))
+        row.setdefault("settle_mm", None)
         return row
-    limit_mm = protocol.max_displacement_m * 1000
-    ok = settle_d * 1000 < limit_mm and all(v < limit_mm for v in disp.values())
-    if protocol.max_rotation_deg is not None:
-        ok = ok and settle_r < protocol.max_rotation_deg
-        ok = ok and all(v < protocol.max_rotation_deg for v in rot.values())
+    ok = all(v < limit_mm for v in disp.values())
+    if p.check_settle:
+        ok = ok and settle_d * 1000 < limit_mm
+    if p.max_rotation_deg is not None:
+        ok = ok and all(v < p.max_rotation_deg for v in rot.values())
+        if p.check_settle:
+            ok = ok and settle_r < p.max_rotation_deg
     row.update(status="success" if ok else "fail", displacement_mm=disp, rotation_deg=rot, error=None)
     return row

@@ -21,7 +21,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from harness.grasp.protocol import PushProtocol
+from harness.grasp.protocol import PushProtocol, get_protocol
 from harness.grasp.push_test import push_test
 from harness.sim.scene import GraspScene, root_to_palm
 from harness.sim.transforms import axis_angle, inv_T, make_T, matrix_to_rot6d, rotation_between
@@ -136,7 +136,7 @@ class GraspSynth:
                 counts["no_free_placement"] += 1
                 continue
             g = np.round(g, 7)  # what the file will hold is what gets tested
-            row = push_test(self.scene, self.data, g, self.protocol)
+            row = push_test(self.scene, g, self.protocol)
             if row["status"] != "success":
                 counts[row["status"]] += 1
             elif row["penetration_mm"] > self.config.max_penetration_mm:
@@ -183,7 +183,7 @@ def synthesize(
     from harness.sim.hands import get_hand
     from harness.sim.objects import builtin_objects
 
-    protocol = protocol or PushProtocol()
+    protocol = protocol or get_protocol()
     spec = get_hand(hand)
     out = Path(out)
     meta = {"objects": list(objects), "n_per_object": n_per_object, "hand": hand, "seed": seed,

@@ -38,6 +38,8 @@ class HandSpec:
     """(follower, leader) pairs: the follower has no actuator and moves with the leader."""
     open_pose: tuple[float, ...]
     closed_pose: tuple[float, ...]
+    flat_pose: tuple[float, ...]
+    """The flat, fully open hand: DexGraspBench-style pre-grasps scale the joints toward it."""
     builder: Callable[[], mujoco.MjSpec]
 
     @property
@@ -102,6 +104,7 @@ SHADOW = HandSpec(
     coupled=tuple(("robot0:" + f + "J0", "robot0:" + f + "J1") for f in ("FF", "MF", "RF", "LF")),
     open_pose=_shadow_pose({"J2": 0.1, "J1": 0.1, "J0": 0.1}, (0.0, 1.2, 0.0, 0.0, 0.0)),
     closed_pose=_shadow_pose({"J2": 1.45, "J1": 1.45, "J0": 1.45}, (1.0, 1.15, 0.2, 0.45, -1.0)),
+    flat_pose=(0.0,) * 24,
     builder=_build_shadow,
 )
 
@@ -140,6 +143,7 @@ PANDA_GRIPPER = HandSpec(
     coupled=(),
     open_pose=(0.04, 0.04),
     closed_pose=(0.0, 0.0),
+    flat_pose=(0.04, 0.04),
     builder=_build_panda_gripper,
 )
 

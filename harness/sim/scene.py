@@ -7,7 +7,8 @@ mocap body: it is held exactly where the grasp puts it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import itertools
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
@@ -19,6 +20,7 @@ from harness.sim.transforms import inv_T, make_T, matrix_to_quat, rot6d_to_matri
 
 OBJECT_BODY = "object"
 N_HAND_POINTS = 3200
+CONTACT_LINK_M = 0.002  # a hand link this close to the object (or inside it) is in contact
 
 
 def add_object(spec: mujoco.MjSpec, obj: ObjectAsset, friction: float = 1.0) -> None:
@@ -58,8 +60,11 @@ class GraspScene:
     T_mount_root: np.ndarray  # the grasp root in the mount frame
     hand_geoms: np.ndarray
     hand_points_local: list[np.ndarray]
+    hand_normals_local: list[np.ndarray]  # outward unit normals of those points, in the geom frame
     coupling: np.ndarray  # (K, 6): follower, leader (grasp-joint indices), c_f, c_l, lo, hi
-
+    object_geoms: np.ndarray
+    self_pairs: np.ndarray  # (P, 2) hand geoms that may not overlap (see build_scene)
+    protocol_models: dict = field(default_factory=dict, repr=False)  # harness.grasp.physics
     def coupling_bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Per joint of ``q`` (the J joint angles), the range its tendons allow it.
 
@@ -92,26 +97,34 @@ class GraspScene:
     def object_mass(self) -> float:
         return float(self.model.body_mass[self.object_body])
 
+    def object_mass_in(self, model: mujoco.MjModel) -> float:
+        """The object's mass in ``model``, a copy of this scene's with other physics."""
+        return float(model.body_mass[self.object_body])
+
     def mocap_pose(self, grasp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Mount pose that puts the root at the grasp's (t, rot6d) in the object frame."""
         T_obj_root = make_T(rot6d_to_matrix(grasp[3:9]), grasp[:3])
         T = T_obj_root @ inv_T(self.T_mount_root)
         return T[:3, 3].copy(), matrix_to_quat(T[:3, :3])
 
-    def set_grasp(self, data: mujoco.MjData, grasp: np.ndarray, squeeze: float = 0.0,
-                  squeeze_slide: float = 0.0) -> None:
-        """Reset ``data`` to the grasp: object at the origin, hand at the pose, PD targets set."""
-        m = self.model
+    def set_grasp(self, data: mujoco.MjData, grasp: np.ndarray, joints: np.ndarray | None = None,
+                  targets: np.ndarray | None = None, model: mujoco.MjModel | None = None) -> None:
+        """Reset ``data`` to the grasp: object at the origin, the root at the grasp pose, the
+        hand joints at ``joints`` and their position targets at ``targets`` (both default to
+        the grasp's joints; targets are clipped to the control ranges)."""
+        m = model or self.model
         mujoco.mj_resetData(m, data)
         data.mocap_pos[self.mocap], data.mocap_quat[self.mocap] = self.mocap_pose(grasp)
-        q = np.asarray(grasp[9:], float)
+        q = np.asarray(grasp[9:] if joints is None else joints, float)
         data.qpos[self.joint_qpos] = q
         data.qpos[self.object_qpos:self.object_qpos + 7] = [0, 0, 0, 1, 0, 0, 0]
-        close = np.asarray(self.hand.close_direction)[self.act_joint]
-        amount = np.where(self.joint_is_slide, squeeze_slide, squeeze)[self.act_joint]
-        ctrl = q[self.act_joint] + amount * close
-        data.ctrl[:] = np.clip(ctrl, self.ctrl_range[:, 0], self.ctrl_range[:, 1])
+        self.set_targets(data, grasp[9:] if targets is None else targets)
         mujoco.mj_forward(m, data)
+
+    def set_targets(self, data: mujoco.MjData, targets: np.ndarray) -> None:
+        """Position targets of the actuated joints from per-joint ``targets`` (J,)."""
+        ctrl = np.asarray(targets, float)[self.act_joint]
+        data.ctrl[:] = np.clip(ctrl, self.ctrl_range[:, 0], self.ctrl_range[:, 1])
 
     def object_pose(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         b = self.object_body
@@ -123,6 +136,30 @@ class GraspScene:
         for g, pts in zip(self.hand_geoms, self.hand_points_local):
             out.append(pts @ data.geom_xmat[g].reshape(3, 3).T + data.geom_xpos[g])
         return np.concatenate(out)
+
+    def hand_normals(self, data: mujoco.MjData) -> np.ndarray:
+        """Outward normals of ``hand_points``, world frame."""
+        return np.concatenate([n @ data.geom_xmat[g].reshape(3, 3).T
+                               for g, n in zip(self.hand_geoms, self.hand_normals_local)])
+
+    def hand_point_geoms(self) -> np.ndarray:
+        """The geom of each of ``hand_points``."""
+        return np.concatenate([np.full(len(p), g) for g, p in zip(self.hand_geoms, self.hand_points_local)])
+
+    def self_penetration_mm(self, data: mujoco.MjData) -> float:
+        """Deepest overlap of two hand geoms that may not overlap, at the current kinematics
+        (MuJoCo's signed geom distance; 0 when none overlap)."""
+        m = self.model
+        worst = min((mujoco.mj_geomDistance(m, data, int(a), int(b), 0.0, None) for a, b in self.self_pairs),
+                    default=0.0)
+        return float(max(0.0, -worst) * 1000.0)
+
+    def contact_links(self, data: mujoco.MjData, within_m: float = CONTACT_LINK_M) -> int:
+        """How many hand bodies have a geom within ``within_m`` of the object, or inside it."""
+        m = self.model
+        bodies = {int(m.geom_bodyid[h]) for h in self.hand_geoms for o in self.object_geoms
+                  if mujoco.mj_geomDistance(m, data, int(h), int(o), within_m, None) < within_m}
+        return len(bodies)
 
     def penetration_mm(self, data: mujoco.MjData) -> float:
         """Max depth of the hand surface inside the object (object frame = world at reset)."""
@@ -210,7 +247,12 @@ def build_scene(hand: HandSpec, obj: ObjectAsset, n_hand_points: int = N_HAND_PO
     areas = np.array([tm.area for tm in meshes])
     counts = np.maximum(1, np.round(n_hand_points * areas / areas.sum()).astype(int))
     rng = np.random.default_rng(0)
-    pts = [np.asarray(trimesh.sample.sample_surface(tm, int(c), seed=rng)[0]) for tm, c in zip(meshes, counts)]
+    pts, nrm = [], []
+    for tm, c in zip(meshes, counts):
+        p, face = trimesh.sample.sample_surface(tm, int(c), seed=rng)
+        pts.append(np.asarray(p))
+        nrm.append(np.asarray(tm.face_normals[face]))
+    object_geoms = np.array([g for g in range(m.ngeom) if m.geom_bodyid[g] == ob])
     return GraspScene(
         hand=hand, obj=obj, model=m,
         joint_qpos=m.jnt_qposadr[jids].copy(), joint_dof=m.jnt_dofadr[jids].copy(),
@@ -218,9 +260,27 @@ def build_scene(hand: HandSpec, obj: ObjectAsset, n_hand_points: int = N_HAND_PO
         joint_is_slide=m.jnt_type[jids] == int(mujoco.mjtJoint.mjJNT_SLIDE), act_joint=np.array(act_joint),
         ctrl_range=m.actuator_ctrlrange.copy(), mocap=int(m.body_mocapid[mocap_body]),
         object_body=ob, object_qpos=int(m.jnt_qposadr[jnt]), object_dof=int(m.jnt_dofadr[jnt]),
-        T_mount_root=T_mount_root, hand_geoms=np.array(geoms), hand_points_local=pts,
-        coupling=_coupling(m, hand, jids),
+        T_mount_root=T_mount_root, hand_geoms=np.array(geoms), hand_points_local=pts, hand_normals_local=nrm,
+        coupling=_coupling(m, hand, jids), object_geoms=object_geoms, self_pairs=_self_pairs(m, d, geoms, hand),
     )
+
+
+def _self_pairs(m: mujoco.MjModel, d: mujoco.MjData, geoms: list[int], hand: HandSpec) -> np.ndarray:
+    """Hand geom pairs that may not overlap: all but parent-child pairs and the pairs the hand's
+    own design overlaps at its flat pose (joints at ``flat_pose``), such as a thumb's
+    consecutive phalanges, the way an MJCF would list them in ``<exclude>``."""
+    flat = mujoco.MjData(m)
+    flat.qpos[[m.jnt_qposadr[m.joint(n).id] for n in hand.joint_names]] = hand.flat_pose
+    mujoco.mj_kinematics(m, flat)
+    par = m.body_parentid
+    out = []
+    for a, b in itertools.combinations(geoms, 2):
+        ba, bb = m.geom_bodyid[a], m.geom_bodyid[b]
+        if ba == bb or par[ba] == bb or par[bb] == ba:
+            continue
+        if mujoco.mj_geomDistance(m, flat, a, b, 0.0, None) >= 0:
+            out.append((a, b))
+    return np.array(out, int).reshape(-1, 2)
 
 
 def root_to_palm(scene: GraspScene, joints: np.ndarray) -> np.ndarray:
