@@ -246,6 +246,9 @@ def test_plan_eval_resumes_after_a_torn_row(dataset, tmp_path):
     key = lambda r: {k: v for k, v in r.items() if k != "planning_time_ms_per_step"}  # noqa: E731
     assert [key(r) for r in again_rows] == [key(r) for r in full_rows]
     assert strip(again) == strip(full)
+    evaluate_planner("l2", dataset, "all", tmp_path / "two", workers=2, progress=False)  # scene chunks
+    two_rows = [json.loads(x) for x in (tmp_path / "two" / "plans.jsonl").read_text().splitlines()]
+    assert [key(r) for r in two_rows] == [key(r) for r in full_rows]
 
 
 class NaNPlanner(L2Planner):

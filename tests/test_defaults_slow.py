@@ -1,6 +1,7 @@
 """The default data-engine runs the README measures (minutes each): ``pytest -m slow``."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,6 +22,10 @@ def test_default_grasp_synth_gives_2000_grasps_on_the_training_objects(tmp_path)
         assert set(z["object"]) <= set(object_names("train"))
     stats = json.loads(out.with_name("shadow_train.stats.json").read_text())
     assert stats["n"] == report["n_grasps"]
+    shipped = json.loads((Path(__file__).parents[1] / "harness" / "data" / "shadow_train.stats.json").read_text())
+    assert stats["n"] == shipped["n"]  # the shipped stats are this run's
+    for key in ("mean", "std"):
+        assert np.allclose(stats[key], shipped[key], rtol=0, atol=1e-6), key
 
 
 def test_default_clutter_make_gives_50_trajectories_per_scene(tmp_path):

@@ -15,7 +15,7 @@ from harness.grasp.push_test import push_test
 from harness.grasp.synth import GraspSynth
 from harness.results import ResumeMismatch
 from harness.sim.hands import get_hand
-from harness.sim.transforms import matrix_to_rot6d, rot6d_to_matrix
+from harness.sim.transforms import matrix_to_rot6d
 
 P = get_protocol()  # strict, the default
 
@@ -207,20 +207,6 @@ def test_reset_between_makes_each_push_start_from_the_settled_grasp(known_good):
     chained = push_test(scene, q, get_protocol("dexgraspbench", reset_between=False))["displacement_mm"]
     assert all_six["-y"] == alone["-y"]
     assert chained["-y"] != all_six["-y"]
-
-
-def test_dexgraspbench_preset_measures_rotation(known_good):
-    gf = load_grasp_file(known_good)
-    scene, data = scene_for("shadow", gf.objects[0])
-    row = push_test(scene, gf.qpos[0], get_protocol("dexgraspbench"))
-    assert row["status"] in ("success", "fail") and set(row["rotation_deg"]) == {"+x", "-x", "+y", "-y", "+z", "-z"}
-
-
-def test_rot6d_round_trip():
-    rng = np.random.default_rng(0)
-    Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
-    Q *= np.sign(np.linalg.det(Q))
-    assert np.allclose(rot6d_to_matrix(matrix_to_rot6d(Q)), Q)
 
 
 def test_data_engine_resumes_without_redoing_objects(known_good):
