@@ -107,7 +107,7 @@ def cmd_plan_eval(args) -> int:
     s = evaluate_planner(args.planner or args.policy, args.scenes, args.split, args.out, config=config, workers=args.workers,
                          problems_per_scene=args.problems_per_scene, progress=not args.quiet)
     keys = ("n_problems", "n_invalid", "n_unstable", "success_rate", "reach_rate", "mean_steps", "collision_rate",
-            "self_collision_rate", "max_penetration_mm", "max_contact_force_n", "mean_path_length_rad",
+            "penetrating_collision_rate", "self_collision_rate", "max_penetration_mm", "max_contact_force_n", "mean_path_length_rad",
             "final_ee_position_error_mm", "planning_time_ms_per_step")
     print(json.dumps({k: s[k] for k in keys}, indent=2))
     print(f"wrote {args.out}/plans.jsonl and {args.out}/summary.json", file=sys.stderr)

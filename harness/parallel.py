@@ -20,3 +20,18 @@ def worker_pool(workers: int, maxtasksperchild: int | None = None, preload: list
     ctx = mp.get_context("forkserver")
     ctx.set_forkserver_preload(PRELOAD if preload is None else preload)
     return ctx.Pool(workers, maxtasksperchild=maxtasksperchild)
+
+
+def run_together(target, arg_lists: list[tuple]) -> list:
+    """Run ``target(*args, barrier, out)`` in one fresh process per ``args``; each waits at
+    ``barrier`` so their timed parts start together, and puts its result on ``out``.
+    Returns the results (in the order they arrive). Benchmarks time N loops at once with it."""
+    ctx = mp.get_context("spawn")
+    barrier, out = ctx.Barrier(len(arg_lists)), ctx.Queue()
+    procs = [ctx.Process(target=target, args=(*args, barrier, out)) for args in arg_lists]
+    for p in procs:
+        p.start()
+    results = [out.get() for _ in procs]
+    for p in procs:
+        p.join()
+    return results

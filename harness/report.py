@@ -79,7 +79,7 @@ def _thumbnail(video: Path, path: Path) -> Path | None:
 GRASP_KEYS = ("n_grasps", "n_invalid", "n_unstable", "success_rate", "success_rate_pen_ok", "diversity_rad",
               "penetration_mm_mean", "penetration_mm_mean_success", "self_penetration_mm_mean", "contact_links_mean")
 PLAN_KEYS = ("n_problems", "n_invalid", "n_unstable", "success_rate", "reach_rate", "mean_steps",
-             "collision_rate", "self_collision_rate", "max_penetration_mm", "max_contact_force_n",
+             "collision_rate", "penetrating_collision_rate", "self_collision_rate", "max_penetration_mm", "max_contact_force_n",
              "mean_path_length_rad", "final_ee_position_error_mm", "planning_time_ms_per_step")
 
 
@@ -100,7 +100,7 @@ def write_report(directory: str | Path) -> tuple[Path, Path]:
         if "n_grasps" in s:
             blocks.append(("h2", f"Grasps: {rel} (hand {s.get('hand')}, protocol {s.get('protocol', {}).get('name')})"))
             table = [(k, _fmt(s.get(k))) for k in GRASP_KEYS]
-            for key in ("success_rate_within_sigma", "share_within_sigma"):
+            for key in ("success_rate_within_sigma", "share_within_sigma", "share_success_within_sigma"):
                 table += [(f"{key}[{k}]", _fmt(v)) for k, v in s[key].items() if k != "all"]
             blocks.append(("table", table))
             per = s["per_object"]

@@ -13,7 +13,6 @@ limit is measured just before and just after each timed run, and averaged.
 from __future__ import annotations
 
 import argparse
-import multiprocessing as mp
 import tempfile
 import time
 from pathlib import Path
@@ -27,6 +26,7 @@ from harness.grasp.physics import protocol_model
 from harness.grasp.protocol import DEFAULT, get_protocol
 from harness.grasp.squeeze import closing
 from harness.grasp.synth import synthesize
+from harness.parallel import run_together
 
 
 def _bare_loop(path: str, indices: list[int], protocol_name: str, barrier, out) -> None:
@@ -50,16 +50,8 @@ def _bare_loop(path: str, indices: list[int], protocol_name: str, barrier, out) 
 
 def physics_limit(path: Path, n_rows: int, protocol_name: str, n_loops: int) -> float:
     """Grasps per second of ``n_loops`` bare loops running at the same time (summed)."""
-    ctx = mp.get_context("spawn")
-    barrier, out = ctx.Barrier(n_loops), ctx.Queue()
-    procs = [ctx.Process(target=_bare_loop, args=(str(path), list(range(k, n_rows, n_loops)), protocol_name,
-                                                  barrier, out)) for k in range(n_loops)]
-    for p in procs:
-        p.start()
-    rates = [out.get() for _ in procs]
-    for p in procs:
-        p.join()
-    return sum(rates)
+    shares = [(str(path), list(range(k, n_rows, n_loops)), protocol_name) for k in range(n_loops)]
+    return sum(run_together(_bare_loop, shares))
 
 
 def main() -> None:

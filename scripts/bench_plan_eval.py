@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing as mp
 import tempfile
 import time
 from pathlib import Path
@@ -29,9 +28,10 @@ from harness.arm.evaluate import evaluate_planner
 from harness.arm.execute import ExecConfig
 from harness.arm.expert import Expert
 from harness.arm.scene import ArmModel
+from harness.parallel import run_together
 
 
-def _bare_loop(root: str, rows: list[dict], config: dict, barrier, out, sensors: bool = False) -> None:
+def _bare_loop(root: str, rows: list[dict], config: dict, sensors: bool, barrier, out) -> None:
     """Planning steps per second of a bare mj_step loop over ``rows`` (physics only, or with
     the contact sensors that check every physics step)."""
     cfg = ExecConfig(**config)
@@ -59,17 +59,8 @@ def _bare_loop(root: str, rows: list[dict], config: dict, barrier, out, sensors:
 
 def physics_limit(root: Path, rows: list[dict], config: ExecConfig, n_loops: int, sensors: bool = False) -> float:
     """Planning steps per second of ``n_loops`` bare loops running at the same time (summed)."""
-    ctx = mp.get_context("spawn")
-    barrier, out = ctx.Barrier(n_loops), ctx.Queue()
-    shares = [rows[i::n_loops] for i in range(n_loops)]
-    procs = [ctx.Process(target=_bare_loop, args=(str(root), s, config.to_dict(), barrier, out, sensors))
-             for s in shares]
-    for p in procs:
-        p.start()
-    rates = [out.get() for _ in procs]
-    for p in procs:
-        p.join()
-    return sum(rates)
+    shares = [(str(root), rows[i::n_loops], config.to_dict(), sensors) for i in range(n_loops)]
+    return sum(run_together(_bare_loop, shares))
 
 
 def main() -> None:

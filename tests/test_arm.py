@@ -105,6 +105,13 @@ def _reference_contacts(arm, q0, targets, physics_steps=20):
                     mujoco.mj_contactForce(m, d, i, f6)
                     force = max(force, f6[0])
             steps += hit
+    mujoco.mj_forward(m, d)  # the state the episode ends in
+    for i in range(d.ncon):
+        c = d.contact[i]
+        a1, a2 = is_arm[c.geom1], is_arm[c.geom2]
+        if (a1 and is_world[c.geom2]) or (a2 and is_world[c.geom1]) or (a1 and a2):
+            steps += 1
+            break
     return steps, depth, force, self_hit
 
 
@@ -116,11 +123,12 @@ def _hold_episode(arm, q0, target, max_steps=40):
     return row, [target] * planner.sent
 
 
-def test_a_shallow_hard_contact_is_a_collision_at_every_physics_step():
+@pytest.mark.parametrize("samples", [20, 7])  # 7: planning steps read from part of the sensor history
+def test_a_shallow_hard_contact_is_a_collision_at_every_physics_step(samples):
     """Link 6 pressed against a wall by the base servo: about 0.5 mm deep at about 20 N,
     which the old check (deeper than 1 mm, every 5 steps) called no collision."""
     wall = Obstacle("box", (0.3, 0.02, 0.4), (0.2, -0.25, 0.4), 0.0)
-    arm = ArmModel.build(ClutterScene(905, 0, (wall,)))
+    arm = ArmModel.build(ClutterScene(905, 0, (wall,)), contact_samples=samples)
     touch = np.array([HOME[0] - 0.655, *HOME[1:]])  # the base yaw at which link 6 meets the wall
     assert not CollisionChecker(arm).is_valid(touch)
     row, targets = _hold_episode(arm, touch + [0.05, 0, 0, 0, 0, 0, 0], touch - [0.02, 0, 0, 0, 0, 0, 0])
@@ -365,5 +373,6 @@ def test_missing_or_corrupt_scene_directory_exits_2(dataset, tmp_path, capsys):
     corrupt("size", lambda d: edit_json(scene_dir(d, 0) / "scene.json",
                                         lambda j: j["obstacles"][0].update(size=["a"])), "must be numbers")
     corrupt("meta", lambda d: edit_json(d / "dataset.json", lambda j: j.pop("n_scenes")), "'n_scenes'")
+    corrupt("old", lambda d: edit_json(d / "dataset.json", lambda j: j.update(version=1)), "make it again")
     corrupt("q", lambda d: edit_json(scene_dir(d, 1) / "problems.json",
                                      lambda j: j["problems"][0].update(q_start=[0.0] * 6)), "q_start must be 7")

@@ -63,11 +63,14 @@ def test_grasp_summary_matches_hand_computed_rows():
     assert s["self_penetration_mm_mean"] == approx((0 + 2 + 1 + 0.5 + 3) / 5)
     assert s["contact_links_mean"] == approx((5 + 7 + 3 + 6 + 2) / 5)
     assert s["coupling_rad_mean"] == approx((0 + 0.1 + 0 + 0.2 + 0) / 5)
+    assert s["penetration_cap_mm"] == 10.0
     assert s["per_object"]["a"] == approx({"n_grasps": 3, "n_success": 2, "success_rate": 2 / 3,
                                            "success_rate_pen_ok": 1 / 3, "penetration_mm_mean": 16 / 3,
+                                           "self_penetration_mm_mean": 1.0, "contact_links_mean": 5.0,
                                            "diversity_rad": 0.15})
     assert s["per_object"]["b"] == {"n_grasps": 3, "n_success": 1, "success_rate": pytest.approx(1 / 3),
                                     "success_rate_pen_ok": pytest.approx(1 / 3), "penetration_mm_mean": 3.0,
+                                    "self_penetration_mm_mean": 1.75, "contact_links_mean": 4.0,
                                     "diversity_rad": None}
     none = summarize(rows, has_stats=False, max_penetration_mm=10.0)
     assert none["success_rate_within_sigma"] == {"1": None, "2": None, "3": None, "all": 0.5}
@@ -90,6 +93,7 @@ def test_plan_summary_matches_hand_computed_rows():
     assert s["success_rate"] == approx(1 / 5)  # reached without a collision: row 0 only
     assert s["reach_rate"] == approx(2 / 5)
     assert s["collision_rate"] == approx(3 / 5)  # the invalid episode's contact counts too
+    assert s["penetrating_collision_rate"] == approx(3 / 5)  # rows 1, 2, 3 went deeper than 0
     assert s["self_collision_rate"] == approx(1 / 5)
     assert s["mean_steps"] == approx((40 + 60 + 300 * 3) / 5)  # not reached counts as 300
     assert s["max_penetration_mm"] == 2.0 and s["mean_penetration_mm"] == approx(3.5 / 4)
@@ -98,9 +102,11 @@ def test_plan_summary_matches_hand_computed_rows():
     assert s["final_ee_position_error_mm"] == approx(290 / 3)
     assert s["planning_time_ms_per_step"] == approx(0.02)
     assert s["per_scene"]["0"] == approx({"n_problems": 2, "success_rate": 0.5, "reach_rate": 1.0,
-                                          "collision_rate": 0.5, "mean_steps": 50.0})
+                                          "collision_rate": 0.5, "self_collision_rate": 0.5,
+                                          "penetrating_collision_rate": 0.5, "mean_steps": 50.0})
     assert s["per_scene"]["1"] == approx({"n_problems": 3, "success_rate": 0.0, "reach_rate": 0.0,
-                                          "collision_rate": 2 / 3, "mean_steps": 300.0})
+                                          "collision_rate": 2 / 3, "self_collision_rate": 0.0,
+                                          "penetrating_collision_rate": 2 / 3, "mean_steps": 300.0})
 
 
 @pytest.mark.parametrize("obj", ["box_00", "cylinder_01", "convex_00"])
@@ -122,11 +128,11 @@ def test_penetration_matches_trimesh_signed_distance(obj):
         scene.set_grasp(data, g)
         ours = scene.penetration_mm(data)
         pts = scene.hand_points(data)
-        near = np.all(np.abs(pts) < mesh.bounds[1] + 0.01, axis=1)
+        near = np.all((pts > mesh.bounds[0] - 0.01) & (pts < mesh.bounds[1] + 0.01), axis=1)
         ref = max(0.0, float(trimesh.proximity.signed_distance(mesh, pts[near]).max(initial=-1.0))) * 1000
         assert ours == pytest.approx(ref, abs=1.0), (shift, ours, ref)
         depths.append(ours)
-    assert max(depths) > 5.0  # the check covered real penetration, not only contact
+    assert sum(d > 2.0 for d in depths) >= 3 and max(depths) > 5.0  # real penetration, not only contact
 
 
 @pytest.fixture(scope="module")
@@ -142,6 +148,8 @@ def test_dexgraspbench_preset_fails_a_grasp_that_twists_out(twisting):
     held = twisted = 0
     for q in twisting.qpos:
         row = push_test(scene, q, dex)
+        if row["error"]:  # a pre-grasp fail or a blow-up: neither holds nor twists
+            continue
         turn, shift = max(row["rotation_deg"].values()), max(row["displacement_mm"].values())
         if row["status"] == "success":
             held += 1
@@ -171,3 +179,23 @@ def test_over_closed_grasps_fail_the_penetration_cap(known_good, tmp_path):
     f = write_grasps(tmp_path / "crush.npz", [crush], ["box_00"], "panda-gripper")
     s = evaluate_file(f, tmp_path / "crush", STRICT, progress=False)
     assert s["penetration_mm_mean"] > 15.0 and s["success_rate_pen_ok"] == 0.0
+
+
+def test_a_protocol_model_is_the_model_compiled_with_its_mass():
+    """Mass, inertia and MuJoCo's derived constants of the protocol's copy against a model
+    compiled from a spec whose density gives the same mass."""
+    import dataclasses
+
+    from harness.grasp.physics import protocol_model
+    from harness.sim.scene import add_object
+
+    scene, _ = scene_for("shadow", "box_04")
+    m, _ = protocol_model(scene, get_protocol("dexgraspbench"))
+    obj = builtin_objects()["box_04"]
+    spec = scene.hand.build()
+    add_object(spec, dataclasses.replace(obj, density=obj.density * 0.03 / scene.object_mass))
+    ref = spec.compile()
+    b = ref.body("object").id
+    assert m.body_mass[scene.object_body] == pytest.approx(0.03)
+    for field in ("body_mass", "body_inertia", "body_invweight0"):
+        assert np.allclose(getattr(m, field)[scene.object_body], getattr(ref, field)[b], rtol=1e-9), field

@@ -19,7 +19,9 @@ from), so the stepping and the check both stay in C:
 
 ``force[0]`` is the normal force in the contact frame, the value ``mj_contactForce``
 gives. After ``k <= nsample`` steps, ``ContactMonitor.read(data, k)`` reduces the last
-``k`` readings; a physics step that began in contact counts once in ``steps``.
+``k`` readings; a physics step that began in contact counts once in ``steps``. The state
+after an episode's last step is read once more from ``sensordata`` after ``mj_forward``
+(``read_now``).
 """
 
 from __future__ import annotations
@@ -73,6 +75,7 @@ class ContactMonitor:
         h = data.history
         adr = [int(model.sensor_historyadr[i]) for i in ids]
         self._cursor = [adr_i + 1 for adr_i in adr]
+        self._now = [int(model.sensor_adr[i]) for i in ids]
         self._h = h
         # (4, n, 5) views of the readings; the buffers are fixed for the data's life
         self._v = [h[a + 2 + n: a + 2 + n + n * _WIDTH].reshape(n, _WIDTH) for a in adr]
@@ -89,6 +92,14 @@ class ContactMonitor:
         depth = -min(float(env_d[:, 4].min()), float(self_d[:, 4].min()), 0.0)
         force = max(float(env_f[:, 1].max()), float(self_f[:, 1].max()), 0.0)
         return StepContacts(depth, force, int((hit_env | hit_self).sum()), bool(hit_self.any()))
+
+    def read_now(self, data: mujoco.MjData) -> StepContacts:
+        """The contacts of the current state, from ``data.sensordata`` after ``mj_forward``."""
+        env_d, env_f, self_d, self_f = (data.sensordata[a:a + _WIDTH] for a in self._now)
+        if env_d[0] <= 0 and self_d[0] <= 0:
+            return NO_CONTACT
+        depth = -min(float(env_d[4]), float(self_d[4]), 0.0)
+        return StepContacts(depth, max(float(env_f[1]), float(self_f[1]), 0.0), 1, bool(self_d[0] > 0))
 
 
 def first_contact_pair(model: mujoco.MjModel, data: mujoco.MjData, arm_geom: np.ndarray,

@@ -160,6 +160,9 @@ def load_dataset(root: str | Path) -> dict:
         raise DatasetError(f"{root} is not a clutter dataset (dataset.json/split.json): {e}") from None
     if not isinstance(meta, dict) or not isinstance(meta.get("n_scenes"), int):
         raise DatasetError(f"{root}/dataset.json is corrupt: it needs an integer 'n_scenes'")
+    if meta.get("version") != VERSION:
+        raise DatasetError(f"{root} was made by clutter-make version {meta.get('version')}; this harness reads "
+                           f"version {VERSION} (goals and expert paths with a 1 cm clearance): make it again")
     if not isinstance(split, dict) or not all(isinstance(v, list) and all(isinstance(i, int) for i in v)
                                               for v in split.values()):
         raise DatasetError(f"{root}/split.json is corrupt: it needs lists of scene ids")

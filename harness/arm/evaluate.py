@@ -6,9 +6,12 @@ Metrics (from the rows alone; every episode counts, invalid and unstable ones in
     reach_rate                   reached the goal, collisions allowed (the SceneDiffuser criterion)
     mean_steps                   planning steps to reach the goal; episodes that did not reach
                                  it count as max_steps (the paper's reading)
-    collision_rate               episodes in which the arm penetrated the table, an obstacle or
-                                 itself at any physics step (``harness.arm.contacts``)
-    self_collision_rate          episodes in which two arm links penetrated
+    collision_rate               episodes in which the arm touched the table, an obstacle or
+                                 itself at any physics step: any contact MuJoCo generates, so a
+                                 distance < 0, or < 1 mm for the finger pads' margin
+                                 (``harness.arm.contacts``)
+    penetrating_collision_rate   episodes with a contact at distance < 0 (a penetration)
+    self_collision_rate          episodes in which two arm links touched
     max_penetration_mm           deepest penetration over all episodes (and its mean)
     max_contact_force_n          largest normal contact force over all episodes (and its mean)
     mean_path_length_rad         sum of ||q_{t+1} - q_t||_2 over executed planning steps
@@ -113,6 +116,8 @@ def _rates(rs: list[dict], config: ExecConfig) -> dict:
         "success_rate": sum(not r["collision"] for r in reached) / n if n else None,
         "reach_rate": len(reached) / n if n else None,
         "collision_rate": sum(bool(r["collision"]) for r in rs) / n if n else None,
+        "self_collision_rate": sum(bool(r["self_collision"]) for r in rs) / n if n else None,
+        "penetrating_collision_rate": sum((r["max_penetration_mm"] or 0) > 0 for r in rs) / n if n else None,
         "mean_steps": mean_or_none(r["steps"] if r["status"] == "reached" else config.max_steps for r in rs),
     }
 
@@ -126,7 +131,6 @@ def summarize(rows: list[dict], config: ExecConfig) -> dict:
         **_rates(rows, config),
         "n_invalid": sum(r["status"] == "invalid" for r in rows),
         "n_unstable": sum(r["status"] == "unstable" for r in rows),
-        "self_collision_rate": sum(bool(r["self_collision"]) for r in rows) / n if n else None,
         "max_penetration_mm": max((r["max_penetration_mm"] for r in rows if r["max_penetration_mm"] is not None),
                                   default=None),
         "mean_penetration_mm": mean_or_none(r["max_penetration_mm"] for r in rows),

@@ -198,7 +198,26 @@ class Executor:
         self.history[:-1] = self.history[1:]
         self.history[-1] = q_new
         self._settle()
+        if self.status != "running":
+            pen = self._final_contacts(pen)
         return pen
+
+    def _final_contacts(self, pen: StepContacts) -> StepContacts:
+        """Check the state the episode ends in (every other state is checked by the step that
+        starts from it); ``mj_forward`` also brings the end effector's site up to date."""
+        mujoco.mj_forward(self.arm.model, self.data)
+        last = self.contacts.read_now(self.data)
+        if not last.steps:
+            return pen
+        if self.first_contact is None:
+            self.first_contact = first_contact_pair(self.arm.model, self.data, self._is_arm, self._is_world)
+            self.first_contact_step = self.steps
+        self.deepest = max(self.deepest, last.depth_m)
+        self.max_force = max(self.max_force, last.force_n)
+        self.contact_steps += 1
+        self.self_contact |= last.self_contact
+        return StepContacts(max(pen.depth_m, last.depth_m), max(pen.force_n, last.force_n), pen.steps + 1,
+                            pen.self_contact or last.self_contact)
 
     def result(self) -> dict:
         c, p = self.config, self.episode.problem

@@ -13,8 +13,9 @@ Keys (batch dims B first):
     done         terminated when the goal is reached (||q - q_goal|| < success_tol) or when MuJoCo reports
                  a bad state (status ``unstable``), truncated at max_steps; a finished
                  episode is not stepped further until it is reset
-    info         collision (B, 1) bool: the arm penetrated the table, an obstacle or itself
-                 at some physics step of this step; penetration_mm (B, 1): the deepest
+    info         collision (B, 1) bool: the arm touched the table, an obstacle or itself
+                 at some physics step of this step (harness.arm.contacts); penetration_mm
+                 (B, 1): the deepest penetration
 Joint-valued keys are float64, so a module sees exactly what the direct evaluator's
 planner sees.
 """

@@ -68,6 +68,8 @@ def summarize(rows: list[dict], has_stats: bool, max_penetration_mm: float) -> d
             "success_rate": len(ok) / len(rs),
             "success_rate_pen_ok": sum(_pen_ok(r, max_penetration_mm) for r in rs) / len(rs),
             "penetration_mm_mean": mean_or_none(r.get("penetration_mm") for r in rs),
+            "self_penetration_mm_mean": mean_or_none(r.get("self_penetration_mm") for r in rs),
+            "contact_links_mean": mean_or_none(r.get("contact_links") for r in rs),
             "diversity_rad": _diversity(rs),
         }
     within: dict[str, float | None] = {}
@@ -87,7 +89,7 @@ def summarize(rows: list[dict], has_stats: bool, max_penetration_mm: float) -> d
         "n_success": len(succ),
         "success_rate": rate(len(succ)),
         "success_rate_pen_ok": rate(sum(_pen_ok(r, max_penetration_mm) for r in rows)),
-        "max_penetration_mm": max_penetration_mm,
+        "penetration_cap_mm": max_penetration_mm,
         "success_rate_within_sigma": within,
         "share_within_sigma": share,
         "share_success_within_sigma": share_succ,

@@ -21,7 +21,10 @@ Each field of ``PushProtocol`` that describes the physics maps to MuJoCo model f
     hand_condim, hand_solref, hand_solimp   the hand geoms' contact parameters
     timestep, gravity, integrator, cone, noslip_iterations, impratio   model options
 
-The scene's own model is never changed: the evaluator, the data engine's kinematics and
+The constants MuJoCo derives from masses and armature at compile time (``body_invweight0``,
+``dof_invweight0``, which scale the contact softness) are then recomputed (``mj_setConst``),
+so the copy behaves as a model compiled with those values. The scene's own model is never
+changed: the evaluator, the data engine's kinematics and
 the penetration metric all read it.
 """
 
@@ -90,6 +93,7 @@ def _configure(scene: GraspScene, p: PushProtocol) -> mujoco.MjModel:
         m.actuator_biasprm[:, 2] = -p.hand_kv
     if p.hand_armature is not None:
         m.dof_armature[scene.joint_dof] = p.hand_armature
+    mujoco.mj_setConst(m, mujoco.MjData(m))  # the constants compiled from the old masses and armature
     return m
 
 

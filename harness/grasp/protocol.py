@@ -64,8 +64,10 @@ class PushProtocol:
     hand_friction: tuple[float, ...] | None = (2.0, 0.005, 0.0001)
     hand_kp: float | None = 400.0  # N m/rad position gain; None: the MJCF's
     hand_kv: float | None = 400.0  # N m s/rad, the actuators' velocity gain; None: the MJCF's (0)
-    hand_effort: float | None = None  # N m actuator limit; None: the MJCF's forcerange
+    hand_effort: float | None = 100.0  # N m actuator limit (the original's URDF); None: the MJCF's forcerange
     hand_armature: float | None = 0.01  # kg m^2; None: the MJCF's
+    hand_max_speed: float | None = 0.8  # rad/s (m/s for slides): how fast the position targets
+    # move toward each closing target; None: they jump (MuJoCo has no joint speed limit)
     hand_condim: int | None = None
     hand_solref: tuple[float, ...] | None = None
     hand_solimp: tuple[float, ...] | None = None
@@ -123,7 +125,7 @@ class PushProtocol:
                 raise ValueError(f"protocol {f} must be >= 0, got {getattr(self, f)}")
         if self.check_every < 1 or self.approach_waypoints < 1 or self.normal_object_points < 1:
             raise ValueError("protocol check_every, approach_waypoints and normal_object_points must be >= 1")
-        for f in ("object_density", "object_mass", "hand_kp", "hand_effort"):
+        for f in ("object_density", "object_mass", "hand_kp", "hand_effort", "hand_max_speed"):
             v = getattr(self, f)
             if v is not None and not v > 0:
                 raise ValueError(f"protocol {f} must be > 0 or null, got {v}")
@@ -171,14 +173,15 @@ class PushProtocol:
 
 _STRICT = dict(
     name="strict", integrator=None, object_density=None, object_friction=None, object_lin_damping=0.0, object_ang_damping=0.0,
-    hand_friction=None, hand_kp=None, hand_kv=None, hand_effort=None, hand_armature=None,
+    hand_friction=None, hand_kp=None, hand_kv=None, hand_effort=None, hand_armature=None, hand_max_speed=None,
     squeeze="fixed", settle_s=1.0, check_settle=True, force_at="com", measure_at="com", displacement="max",
 )
 
 _DEXGRASPBENCH = dict(
     name="dexgraspbench", object_density=None, object_mass=0.03,
     object_friction=(0.6, 0.02, 0.0001), hand_friction=(0.6, 0.02, 0.0001), object_lin_damping=0.0,
-    object_ang_damping=0.0, hand_kp=None, hand_kv=None, hand_effort=None, hand_armature=None, hand_condim=4,
+    object_ang_damping=0.0, hand_kp=None, hand_kv=None, hand_effort=None, hand_armature=None, hand_max_speed=None,
+    hand_condim=4,
     hand_solref=(0.005, 1.0), hand_solimp=(0.5, 0.99, 0.0001), timestep=0.004, integrator="implicitfast",
     cone="elliptic", noslip_iterations=2, impratio=10.0, squeeze="scale", settle_s=0.0, accel=10.0, push_s=2.0,
     directions=("-x", "+x", "-y", "+y", "-z", "+z"), reset_between=True, force_at="com", measure_at="origin",

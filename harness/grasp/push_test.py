@@ -65,6 +65,21 @@ class _Run:
         # force: that is a failed grasp, not a blow-up, so its linear speed gets that allowance.
         self.free_flight = protocol.accel * protocol.push_s * len(protocol.directions)
         self.force = np.zeros(3)
+        self.targets = self.goal = None
+
+    def aim(self, goal: np.ndarray) -> None:
+        """New closing targets: taken at once, or approached at ``hand_max_speed``."""
+        self.goal = np.asarray(goal, float)
+        if self.p.hand_max_speed is None or self.targets is None:
+            self.targets = self.goal.copy()
+        self.scene.set_targets(self.d, self.targets)
+
+    def _ramp(self, k: int) -> None:
+        if self.p.hand_max_speed is None or self.goal is None:
+            return
+        reach = self.p.hand_max_speed * k * self.m.opt.timestep
+        self.targets = self.targets + np.clip(self.goal - self.targets, -reach, reach)
+        self.scene.set_targets(self.d, self.targets)
 
     def pose(self) -> tuple[np.ndarray, np.ndarray]:
         return self.point.copy(), self.d.xquat[self.scene.object_body].copy()
@@ -86,6 +101,7 @@ class _Run:
         while done < n:
             k = min(p.check_every, n - done)
             self._apply_force()
+            self._ramp(k)
             mujoco.mj_step(self.m, d, k)
             done += k
             disp = self.point - p0
@@ -130,7 +146,8 @@ def push_test(scene: GraspScene, grasp: np.ndarray, protocol: PushProtocol, obse
                  "contact_links": scene.contact_links(d),
                  "coupling_rad": round(scene.coupling_rad(np.asarray(grasp[9:], float)), 4)}
     plan = closing(scene, d, grasp, p)
-    scene.set_grasp(d, grasp, joints=plan.start, targets=plan.targets[0][0], model=m)
+    ramp = p.hand_max_speed is not None
+    scene.set_grasp(d, grasp, joints=plan.start, targets=plan.start if ramp else plan.targets[0][0], model=m)
     disp: dict = {}
     rot: dict = {}
     if p.pregrasp_max_penetration_mm is not None:
@@ -140,12 +157,14 @@ def push_test(scene: GraspScene, grasp: np.ndarray, protocol: PushProtocol, obse
                        error=f"pre-grasp penetration {depth:.1f} mm > {p.pregrasp_max_penetration_mm} mm")
             return row
     run = _Run(scene, m, d, p, observer)
+    if ramp:
+        run.targets = np.asarray(plan.start, float)
     initial = run.pose()
     limit_mm = p.max_displacement_m * 1000
     try:
         settle_d = settle_r = 0.0
         for targets, n in plan.targets:
-            scene.set_targets(d, targets)
+            run.aim(targets)
             if n:
                 dd, rr = run.steps(n, "close", initial)
                 settle_d, settle_r = max(settle_d, dd), max(settle_r, rr)
