@@ -199,3 +199,24 @@ def test_a_protocol_model_is_the_model_compiled_with_its_mass():
     assert m.body_mass[scene.object_body] == pytest.approx(0.03)
     for field in ("body_mass", "body_inertia", "body_invweight0"):
         assert np.allclose(getattr(m, field)[scene.object_body], getattr(ref, field)[b], rtol=1e-9), field
+
+
+def test_displacement_point_and_force_point_against_the_closed_form():
+    """A free hammer-like union (its centre of mass 29 mm from its body origin), the hand 1 m
+    away, pushed by m * a for t seconds: its centre of mass moves a t^2 / 2 wherever the force
+    acts (no gravity, no damping, no contact); its body origin moves the same only when the
+    force acts at the centre of mass, which turns nothing."""
+    scene, _ = scene_for("shadow", "union_06")
+    q = np.concatenate([[1.0, 0.0, 0.0], [1, 0, 0, 0, 1, 0], np.zeros(24)])
+    base = dict(directions=("+x",), squeeze_rad=0.0, settle_s=0.0, displacement="end", check_settle=False)
+    t, a = STRICT.push_s, STRICT.accel
+    expected_mm = 1000 * a * t**2 / 2
+    at = {}
+    for force_at in ("com", "origin"):
+        for measure_at in ("com", "origin"):
+            p = get_protocol("strict", force_at=force_at, measure_at=measure_at, **base)
+            at[force_at, measure_at] = push_test(scene, q, p)["displacement_mm"]["+x"]
+    assert at["com", "com"] == pytest.approx(expected_mm, rel=1e-3)
+    assert at["origin", "com"] == pytest.approx(expected_mm, rel=1e-3)
+    assert at["com", "origin"] == pytest.approx(expected_mm, rel=1e-3)
+    assert abs(at["origin", "origin"] - expected_mm) > 1.0  # the off-centre force turns the object
