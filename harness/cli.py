@@ -1,4 +1,10 @@
-"""``harness`` command line: parse arguments, call one library function, report."""
+"""harness: score grasps and arm plans in MuJoCo under the SceneDiffuser protocols.
+
+Dexterous-grasp benchmark (push tests of grasp files or TorchRL policies, a data engine
+that makes training grasps) and Franka clutter benchmark (seeded scenes with IK problems
+and OMPL expert paths; closed-loop execution of planners), with videos and reports.
+Run `harness demo` for a first look; README.md documents every command and number.
+"""
 
 from __future__ import annotations
 
@@ -177,7 +183,8 @@ def cmd_objects(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="harness", description=__doc__)
+    p = argparse.ArgumentParser(prog="harness", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="cmd", required=True)
 
     def protocol_args(sp):
@@ -188,7 +195,8 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--workers", type=int, default=1, help="parallel worker processes")
         sp.add_argument("--quiet", action="store_true", help="no progress bar")
 
-    e = sub.add_parser("grasp-eval", help="score a grasp file under a push protocol")
+    e = sub.add_parser("grasp-eval", help="score a grasp file under a push protocol",
+                       description="Push-test every grasp of a file (or of a TorchRL policy's answers) in MuJoCo and write one row per grasp and a summary: success, penetration-capped success, success at sigma levels, diversity, penetration, self-penetration. Reruns into the same --out resume.")
     e.add_argument("grasps", nargs="?", default=None, help=".npz with qpos (N, 9+J) and object (N,)")
     e.add_argument("--policy", default=None, metavar="MODULE:FACTORY",
                    help="score a TensorDict module instead of a file: it answers GraspEnv observations")
@@ -202,27 +210,31 @@ def build_parser() -> argparse.ArgumentParser:
     protocol_args(e)
     e.set_defaults(fn=cmd_grasp_eval)
 
-    s = sub.add_parser("grasp-synth", help="data engine: sample grasps that pass the push test")
+    s = sub.add_parser("grasp-synth", help="data engine: sample grasps that pass the push test",
+                       description="Make training grasps: sample hand placements on each object, close the fingers until they touch, keep those that pass the push test. Writes OUT (a grasp file grasp-eval reads) and OUT.stats.json; a killed run resumes.")
     s.add_argument("--objects", default="train", help="train, test, all, or comma-separated names")
     s.add_argument("--n-per-object", type=int, default=100, help="candidates per object")
     s.add_argument("--out", required=True, help="output .npz (stats go to OUT.stats.json)")
     s.add_argument("--hand", choices=["shadow", "panda-gripper"], default="shadow")
-    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--seed", type=int, default=0, help="candidates of object k come from the seeds (seed, k)")
     protocol_args(s)
     s.set_defaults(fn=cmd_grasp_synth)
 
-    c = sub.add_parser("clutter-make", help="Franka clutter dataset: scenes, IK problems, OMPL trajectories")
-    c.add_argument("--n-scenes", type=int, default=200)
-    c.add_argument("--n-test", type=int, default=40, help="scenes in the test split")
-    c.add_argument("--seed", type=int, default=0)
+    c = sub.add_parser("clutter-make", help="Franka clutter dataset: scenes, IK problems, OMPL trajectories",
+                       description="Make seeded tabletop scenes for the Franka Panda, start/goal problems solved by mink IK, and an OMPL expert path for each, with a train/test split. The same seed gives the same files; a killed run resumes.")
+    c.add_argument("--n-scenes", type=int, default=200, help="number of scenes (the paper: 200)")
+    c.add_argument("--n-test", type=int, default=None,
+                   help="scenes in the test split (default: a fifth of --n-scenes, rounded; 40 of 200)")
+    c.add_argument("--seed", type=int, default=0, help="scene i of seed s is the same on every machine")
     c.add_argument("--trajectories-per-scene", type=int, default=50,
                    help="solved problems per scene, each with an expert trajectory")
     c.add_argument("--out", required=True, help="dataset directory (reruns resume)")
-    c.add_argument("--workers", type=int, default=1)
-    c.add_argument("--quiet", action="store_true")
+    c.add_argument("--workers", type=int, default=1, help="parallel worker processes")
+    c.add_argument("--quiet", action="store_true", help="no progress bar")
     c.set_defaults(fn=cmd_clutter_make)
 
-    pe = sub.add_parser("plan-eval", help="score a planner by closed-loop execution")
+    pe = sub.add_parser("plan-eval", help="score a planner by closed-loop execution",
+                        description="Run a planner (built in, module:factory, or a TensorDict policy) on every problem of a split in closed loop and write one row per problem and a summary: success (reached, no collision), reach rate, collisions, steps, path length. Reruns resume.")
     pe.add_argument("--planner", default=None, help="l2, ompl, replay, or module:factory")
     pe.add_argument("--policy", default=None, metavar="MODULE:FACTORY",
                     help="a TensorDict module honouring the FrankaClutterEnv keys (harness.contract)")
@@ -232,12 +244,13 @@ def build_parser() -> argparse.ArgumentParser:
     pe.add_argument("--problems-per-scene", type=int, default=None, help="first N problems of each scene")
     pe.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
                     help="override an execution parameter, e.g. --param max_steps=300")
-    pe.add_argument("--workers", type=int, default=1)
-    pe.add_argument("--quiet", action="store_true")
+    pe.add_argument("--workers", type=int, default=1, help="parallel worker processes")
+    pe.add_argument("--quiet", action="store_true", help="no progress bar")
     pe.set_defaults(fn=cmd_plan_eval)
 
-    r = sub.add_parser("render", help="off-screen video of push tests or plan executions (MP4 or GIF)")
-    r.add_argument("what", choices=["grasps", "plans"])
+    r = sub.add_parser("render", help="off-screen video of push tests or plan executions (MP4 or GIF)",
+                       description="Render the push test of chosen grasp rows, or the closed-loop execution of chosen problems, to an MP4 or GIF (needs libosmesa6, or EGL).")
+    r.add_argument("what", choices=["grasps", "plans"], help="push tests of a grasp file, or plan executions")
     r.add_argument("grasps", nargs="?", default=None, help="grasps: the grasp file")
     r.add_argument("--rows", default="0", help="grasps: comma-separated row indices")
     r.add_argument("--hand", choices=["shadow", "panda-gripper"], default=None)
@@ -249,17 +262,20 @@ def build_parser() -> argparse.ArgumentParser:
     protocol_args(r)
     r.set_defaults(fn=cmd_render)
 
-    rp = sub.add_parser("report", help="Markdown + HTML report with plots from a results directory")
-    rp.add_argument("dir")
+    rp = sub.add_parser("report", help="Markdown + HTML report with plots from a results directory",
+                        description="Collect every summary.json under DIR into report.md and report.html, with plots and video thumbnails.")
+    rp.add_argument("dir", help="a results directory (e.g. the demo's)")
     rp.set_defaults(fn=cmd_report)
 
-    dm = sub.add_parser("demo", help="the main job: score the shipped generators on built-in data, video, report")
-    dm.add_argument("--out", default="results/demo")
-    dm.add_argument("--workers", type=int, default=2)
-    dm.add_argument("--quiet", action="store_true")
+    dm = sub.add_parser("demo", help="first look: score data-engine grasps and the l2/ompl planners on built-in "
+                                     "data, render a push test and a plan, write a report (about 15 s)")
+    dm.add_argument("--out", default="results/demo", help="results directory (reruns resume)")
+    dm.add_argument("--workers", type=int, default=2, help="parallel worker processes")
+    dm.add_argument("--quiet", action="store_true", help="no progress bars")
     dm.set_defaults(fn=cmd_demo)
 
-    o = sub.add_parser("objects", help="list the built-in objects and their split")
+    o = sub.add_parser("objects", help="list the built-in objects and their split",
+                       description="List the 58 built-in objects: name, train or test, and their convex parts.")
     o.set_defaults(fn=cmd_objects)
     return p
 

@@ -1,8 +1,9 @@
 """``harness demo``: the main job, on built-in data, with nothing downloaded.
 
-It scores the generators that ship today, the data-engine grasps on three built-in test
-objects and the ``l2`` and ``ompl`` planners on a small seeded clutter set, then renders
-one push test and one plan and writes the report. Every step resumes.
+It scores what ships today, the data-engine grasps on three built-in test objects and the
+``l2`` and ``ompl`` planners on a small seeded clutter set, then renders one push test and
+one plan and writes the report. Every step resumes. With no GL library the videos are
+skipped, with one line saying why, and everything else is still done.
 
     OUT/data/       grasp file, stats, clutter dataset
     OUT/grasp/      grasp-eval results           OUT/plan_l2/, OUT/plan_ompl/   plan-eval results
@@ -26,10 +27,16 @@ def run_demo(out: str | Path = "results/demo", workers: int = 2, progress: bool 
     from harness.grasp.protocol import get_protocol
     from harness.grasp.synth import stats_path_for, synthesize
     from harness.report import write_report
-    from harness.sim.render import check_gl
-    from harness.video import render_grasps, render_plans
+    import sys
 
-    check_gl()  # fail before the scoring, not after it
+    from harness.sim.render import RenderError, check_gl
+
+    try:
+        check_gl()
+        videos_skipped = None
+    except RenderError as e:
+        videos_skipped = str(e)
+        print(f"harness demo: videos skipped: {e}", file=sys.stderr)
     out = Path(out)
     t0 = time.perf_counter()
     protocol = get_protocol()
@@ -41,17 +48,20 @@ def run_demo(out: str | Path = "results/demo", workers: int = 2, progress: bool 
     plans = {p: evaluate_planner(p, scenes, "test", out / f"plan_{p}", workers=workers, progress=progress)
              for p in ("l2", "ompl")}
     videos = out / "videos"
-    if not (videos / "grasp_push.mp4").exists():
-        render_grasps(grasps, [0], videos / "grasp_push.mp4", protocol)
-    if not (videos / "plan_ompl.mp4").exists():
-        first = load_dataset(scenes)["split"]["test"][0]
-        render_plans(scenes, [(first, 0)], "ompl", videos / "plan_ompl.mp4")
+    if videos_skipped is None:
+        from harness.video import render_grasps, render_plans
+
+        if not (videos / "grasp_push.mp4").exists():
+            render_grasps(grasps, [0], videos / "grasp_push.mp4", protocol)
+        if not (videos / "plan_ompl.mp4").exists():
+            first = load_dataset(scenes)["split"]["test"][0]
+            render_plans(scenes, [(first, 0)], "ompl", videos / "plan_ompl.mp4")
     md, page = write_report(out)
     report = {
         "grasp": {k: g[k] for k in ("n_grasps", "success_rate", "penetration_mm_mean", "diversity_rad")},
         **{f"plan_{p}": {k: s[k] for k in ("n_problems", "success_rate", "reach_rate", "mean_steps", "collision_rate")}
            for p, s in plans.items()},
-        "stats": str(stats_path_for(grasps)), "report": [str(md), str(page)],
+        "stats": str(stats_path_for(grasps)), "report": [str(md), str(page)], "videos_skipped": videos_skipped,
         "seconds": round(time.perf_counter() - t0, 1),
     }
     (out / "demo.json").write_text(json.dumps(report, indent=2) + "\n")

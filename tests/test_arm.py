@@ -376,3 +376,13 @@ def test_missing_or_corrupt_scene_directory_exits_2(dataset, tmp_path, capsys):
     corrupt("old", lambda d: edit_json(d / "dataset.json", lambda j: j.update(version=1)), "make it again")
     corrupt("q", lambda d: edit_json(scene_dir(d, 1) / "problems.json",
                                      lambda j: j["problems"][0].update(q_start=[0.0] * 6)), "q_start must be 7")
+
+
+def test_clutter_make_takes_a_fifth_of_the_scenes_for_test_by_default(tmp_path, capsys):
+    out = tmp_path / "small"
+    assert main(["clutter-make", "--n-scenes", "3", "--trajectories-per-scene", "1", "--out", str(out), "--quiet"]) == 0
+    split = json.loads((out / "split.json").read_text())
+    assert len(split["test"]) == 1 and len(split["train"]) == 2  # round(3 / 5) = 1
+    capsys.readouterr()
+    assert main(["clutter-make", "--n-scenes", "3", "--n-test", "3", "--out", str(tmp_path / "bad"), "--quiet"]) == 2
+    assert "--n-test 3 must be in [0, n_scenes=3)" in capsys.readouterr().err

@@ -169,9 +169,40 @@ def test_a_policy_with_wrong_keys_or_shapes_gets_an_error_naming_the_key():
     with pytest.raises(KeyError, match="'action'"):
         env.rollout(2, WrongKey())
     with pytest.raises(ValueError, match="'action' has shape"):
-        env.rollout(2, WrongShape())
-    with pytest.raises(ValueError, match="'action' has shape"):
         grasp_env().rollout(1, WrongShape())
+    td = env.rollout(5, WrongShape())  # the clutter env ends that episode as invalid instead
+    last = td["next"][-1]
+    assert len(td) == 1 and bool(last["invalid"]) and bool(last["terminated"]) and last["reward"].item() == 0.0
+    row = env.result(0)
+    assert row["status"] == "invalid" and "'action' has shape" in row["error"]
+
+
+class SpoilsOne(TensorDictModuleBase):
+    """The l2 planner's targets, but NaN for sub-environment 1 and out of the limits for 2."""
+
+    in_keys, out_keys = ["q", "q_goal"], ["action"]
+
+    def forward(self, td):
+        step = (td["q_goal"] - td["q"]).clamp(-0.05, 0.05)
+        a = td["q"] + step
+        a[1] = float("nan")
+        a[2, 3] = 0.5  # joint 4 lies in [-3.07, -0.4]
+        td["action"] = a
+        return td
+
+
+def test_an_invalid_action_ends_only_its_own_episode():
+    env = FrankaClutterEnv(batch_size=(3,))
+    td = env.reset()
+    for _ in range(3):
+        td = env.step(SpoilsOne()(td))["next"]
+    assert td["invalid"].squeeze(-1).tolist() == [False, True, True]
+    assert td["terminated"].squeeze(-1).tolist()[1:] == [True, True]
+    assert td["reward"].squeeze(-1)[1:].tolist() == [0.0, 0.0]
+    assert env.result(0)["steps_run"] == 3 and env.result(0)["error"] is None  # the valid one went on
+    assert env.result(1)["status"] == "invalid" and "non-finite" in env.result(1)["error"]
+    assert env.result(2)["status"] == "invalid" and "joint 4" in env.result(2)["error"]
+    assert env.result(1)["steps_run"] == env.result(2)["steps_run"] == 0
 
 
 def wrong_key_module():

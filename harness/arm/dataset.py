@@ -99,7 +99,7 @@ def _build_scene(args) -> dict:
             "seconds": time.perf_counter() - t0}
 
 
-def make_dataset(out: str | Path, n_scenes: int = 200, seed: int = 0, n_test: int = 40,
+def make_dataset(out: str | Path, n_scenes: int = 200, seed: int = 0, n_test: int | None = None,
                  trajectories_per_scene: int = 50, workers: int = 1, progress: bool = True,
                  scene_config: SceneConfig = SceneConfig(), problem_config: ProblemConfig = ProblemConfig(),
                  expert_config: ExpertConfig = ExpertConfig(), ik_config: IKConfig = IKConfig()) -> dict:
@@ -107,6 +107,8 @@ def make_dataset(out: str | Path, n_scenes: int = 200, seed: int = 0, n_test: in
 
     from harness.parallel import worker_pool
 
+    if n_test is None:
+        n_test = int(round(n_scenes / 5))  # 40 of 200, as the paper's 160/40 split
     if n_test >= n_scenes or n_test < 0:
         raise DatasetError(f"--n-test {n_test} must be in [0, n_scenes={n_scenes})")
     root = Path(out)

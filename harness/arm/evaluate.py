@@ -123,7 +123,6 @@ def _rates(rs: list[dict], config: ExecConfig) -> dict:
 
 
 def summarize(rows: list[dict], config: ExecConfig) -> dict:
-    n = len(rows)
     moved = [r for r in rows if r["status"] in ("reached", "timeout")]
     reached = [r for r in rows if r["status"] == "reached"]
     scenes = sorted({r["scene_id"] for r in rows})

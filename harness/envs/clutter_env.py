@@ -10,9 +10,12 @@ Keys (batch dims B first):
                  problem_id (B,) int64   [pixels (B, H, W, 3) uint8 with from_pixels=True]
     action       action (B, 7) float64: the next joint target, inside the joint limits
     reward       (B, 1): -||q - q_goal||_2 after the step
-    done         terminated when the goal is reached (||q - q_goal|| < success_tol) or when MuJoCo reports
-                 a bad state (status ``unstable``), truncated at max_steps; a finished
-                 episode is not stepped further until it is reset
+    done         terminated when the goal is reached (||q - q_goal|| < success_tol), when MuJoCo reports
+                 a bad state (status ``unstable``), or when the action is invalid (wrong shape,
+                 non-finite, outside the joint limits: ``invalid`` True, reward 0, status
+                 ``invalid`` as plan-eval records it); truncated at max_steps. A finished
+                 episode is not stepped further until it is reset; the other sub-environments
+                 go on. Only a missing ``action`` key raises.
     info         collision (B, 1) bool: the arm touched the table, an obstacle or itself
                  at some physics step of this step (harness.arm.contacts); penetration_mm
                  (B, 1): the deepest penetration
@@ -89,6 +92,7 @@ class FrankaClutterEnv(EnvBase):
             "problem_id": Unbounded(shape=B, dtype=torch.int64),
             "collision": Unbounded(shape=(*B, 1), dtype=torch.bool),
             "penetration_mm": Unbounded(shape=(*B, 1), dtype=torch.float32),
+            "invalid": Unbounded(shape=(*B, 1), dtype=torch.bool),
         }
         if from_pixels:
             obs["pixels"] = Bounded(0, 255, shape=(*B, *pixels_shape, 3), dtype=torch.uint8)
@@ -135,6 +139,7 @@ class FrankaClutterEnv(EnvBase):
             "problem_id": torch.tensor([e.problem.index for e in self._eps]).reshape(B),
             "collision": torch.as_tensor(self._last_hit.copy()).reshape(*B, 1),
             "penetration_mm": torch.as_tensor(self._last_pen * 1000, dtype=torch.float32).reshape(*B, 1),
+            "invalid": torch.as_tensor([ex.status == "invalid" for ex in self._execs]).reshape(*B, 1),
         }
         if self.from_pixels:
             out["pixels"] = torch.from_numpy(np.stack([self._render(i) for i in range(self.n_envs)])).reshape(
@@ -172,27 +177,33 @@ class FrankaClutterEnv(EnvBase):
         if "action" not in tensordict.keys():
             raise KeyError("FrankaClutterEnv: the policy wrote no 'action' key (expected a (7,) joint target)")
         a = tensordict["action"].detach().cpu().double().numpy()
-        if a.shape != (*self.batch_size, 7):
-            raise ValueError(f"FrankaClutterEnv: 'action' has shape {tuple(a.shape)}, expected {(*self.batch_size, 7)}")
-        a = a.reshape(self.n_envs, 7)
+        rows: list = [None] * self.n_envs
+        if a.shape == (*self.batch_size, 7):
+            rows = list(a.reshape(self.n_envs, 7))
+        shape_error = f"'action' has shape {tuple(a.shape)}, expected {(*self.batch_size, 7)}"
         lim = arm_joint_limits()
         for i, ex in enumerate(self._execs):
+            self._last_pen[i], self._last_hit[i] = 0.0, False
+            if ex.status != "running":  # a finished episode waits for its reset
+                continue
             try:
-                target = check_action(a[i], lim, self.config.limit_tol)
-            except InvalidAction as e:
-                raise ValueError(f"FrankaClutterEnv: 'action' of env {i}: {e}") from None
-            if ex.status == "running":  # a finished episode waits for its reset
-                got = ex.advance(target)
-                self._last_pen[i], self._last_hit[i] = got.depth_m, got.steps > 0
-            else:
-                self._last_pen[i], self._last_hit[i] = 0.0, False
+                if rows[i] is None:
+                    raise InvalidAction(shape_error)
+                target = check_action(rows[i], lim, self.config.limit_tol)
+            except InvalidAction as e:  # this episode ends; the others, and a collector, go on
+                ex.status, ex.error = "invalid", f"action of env {i}: {e}"
+                continue
+            got = ex.advance(target)
+            self._last_pen[i], self._last_hit[i] = got.depth_m, got.steps > 0
         out = self._obs()
         B = self.batch_size
         err = torch.linalg.vector_norm(out["q"] - out["q_goal"], dim=-1).numpy()  # the observed joints
         status = [ex.status for ex in self._execs]
-        ended = np.array([s in ("reached", "unstable") for s in status])  # unstable: the sim cannot go on
+        invalid = np.array([s == "invalid" for s in status])
+        ended = np.array([s in ("reached", "unstable", "invalid") for s in status])  # the sim cannot go on
         trunc = np.array([s == "timeout" for s in status])  # the step limit
-        out["reward"] = torch.as_tensor(-err, dtype=F64).reshape(*B, 1)
+        out["reward"] = torch.as_tensor(np.where(invalid, 0.0, -err), dtype=F64).reshape(*B, 1)
+        out["invalid"] = torch.as_tensor(invalid).reshape(*B, 1)
         out["terminated"] = torch.as_tensor(ended).reshape(*B, 1)
         out["truncated"] = torch.as_tensor(trunc).reshape(*B, 1)
         out["done"] = out["terminated"] | out["truncated"]

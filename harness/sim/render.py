@@ -1,13 +1,18 @@
 """Off-screen rendering: GL back-end choice, camera presets, overlays, video files.
 
-``MUJOCO_GL`` is read by MuJoCo when it first makes a GL context. ``harness`` sets it
-at import, unless the user did: ``egl`` where a GPU driver is present, otherwise
-``osmesa``. ``check_gl`` fails with one line naming the missing system package.
+``MUJOCO_GL`` is read when ``mujoco`` is first imported, and mujoco 4 then loads the
+renderer's GL platform at once: with ``MUJOCO_GL=osmesa`` and no loadable libOSMesa,
+``import mujoco`` itself fails. So ``harness`` sets it at import, unless the user did,
+only to a back end whose library really loads (``ctypes.CDLL``): ``egl`` where a GPU
+driver is present, otherwise ``osmesa``, otherwise ``egl`` (Mesa's software EGL), and
+otherwise not at all, so that everything but rendering works with no GL library.
+``check_gl`` fails with one line naming the package to install.
 """
 
 from __future__ import annotations
 
 import atexit
+import ctypes
 import ctypes.util
 import os
 import weakref
@@ -16,26 +21,41 @@ from pathlib import Path
 
 import numpy as np
 
+_LIBRARIES = {"osmesa": "OSMesa", "egl": "EGL"}
+INSTALL = {"osmesa": "apt-get install -y libosmesa6", "egl": "apt-get install -y libegl1 libegl-mesa0"}
+
 
 class RenderError(RuntimeError):
     pass
 
 
-def default_gl() -> str:
+def loads(backend: str) -> bool:
+    """Whether the GL library of ``backend`` (osmesa or egl) can actually be loaded."""
+    name = ctypes.util.find_library(_LIBRARIES[backend])
+    if name is None:
+        return False
+    try:
+        ctypes.CDLL(name)
+    except OSError:
+        return False
+    return True
+
+
+def default_gl() -> str | None:
+    """The back end to use where the user set none, or None when no GL library loads."""
     gpu = any(os.path.exists(p) for p in ("/dev/nvidia0", "/dev/dri/renderD128"))
-    if gpu and ctypes.util.find_library("EGL"):
-        return "egl"
-    return "osmesa"
+    order = ("egl", "osmesa") if gpu else ("osmesa", "egl")
+    return next((b for b in order if loads(b)), None)
 
 
 def check_gl() -> str:
-    """The back end in use; raises RenderError naming what to install when it is missing."""
-    gl = os.environ.get("MUJOCO_GL", "").lower() or default_gl()
-    if gl == "osmesa" and not ctypes.util.find_library("OSMesa"):
-        raise RenderError("off-screen rendering needs OSMesa: apt-get install -y libosmesa6 "
-                          "(or MUJOCO_GL=egl with a GPU driver)")
-    if gl == "egl" and not ctypes.util.find_library("EGL"):
-        raise RenderError("MUJOCO_GL=egl needs libEGL: apt-get install -y libegl1 (or use MUJOCO_GL=osmesa)")
+    """The back end in use; raises RenderError naming what to install when it cannot render."""
+    gl = os.environ.get("MUJOCO_GL", "").lower()
+    if not gl:
+        raise RenderError(f"off-screen rendering needs OSMesa or EGL and neither loads: {INSTALL['osmesa']} "
+                          f"(or {INSTALL['egl'][len('apt-get install -y '):]} with MUJOCO_GL=egl), then run again")
+    if gl in _LIBRARIES and not loads(gl):
+        raise RenderError(f"MUJOCO_GL={gl} needs lib{_LIBRARIES[gl]}, which does not load: {INSTALL[gl]}")
     return gl
 
 

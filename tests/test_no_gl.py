@@ -1,0 +1,74 @@
+"""With no GL library that loads, everything but rendering works (a new user's machine
+without libosmesa6, or a cluster node without root)."""
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+# Hides OSMesa, EGL and libGL from ctypes, through which both PyOpenGL and the harness load
+# them: the machine then looks like one where none is installed.
+HIDE_GL = '''
+import ctypes
+import ctypes.util
+
+_HIDDEN = ("OSMesa", "EGL", "libGL.")
+_find, _init = ctypes.util.find_library, ctypes.CDLL.__init__
+
+
+def _find_library(name):
+    return None if any(h.rstrip(".") in name for h in _HIDDEN) else _find(name)
+
+
+def _cdll_init(self, name, *args, **kwargs):
+    if name and any(h in str(name) for h in _HIDDEN):
+        raise OSError(f"{name}: cannot open shared object file: No such file or directory")
+    _init(self, name, *args, **kwargs)
+
+
+ctypes.util.find_library = _find_library
+ctypes.CDLL.__init__ = _cdll_init
+'''
+
+
+@pytest.fixture(scope="module")
+def no_gl_env(tmp_path_factory):
+    site = tmp_path_factory.mktemp("hide_gl")
+    (site / "sitecustomize.py").write_text(HIDE_GL)
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    env["PYTHONPATH"] = os.pathsep.join([str(site), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    return env
+
+
+def _run(args, env, **kw):
+    return subprocess.run([sys.executable, *args], env=env, capture_output=True, text=True, timeout=600, **kw)
+
+
+def test_the_crash_is_real_without_the_fix(no_gl_env):
+    """What every command did before: MUJOCO_GL=osmesa set, and mujoco 4 fails at import."""
+    r = _run(["-c", "import mujoco"], no_gl_env | {"MUJOCO_GL": "osmesa"})
+    assert r.returncode != 0 and "glGetError" in r.stderr
+
+
+def test_import_and_commands_work_and_rendering_fails_in_one_line(no_gl_env, tmp_path):
+    r = _run(["-c", "import os, harness, mujoco; assert 'MUJOCO_GL' not in os.environ"], no_gl_env)
+    assert r.returncode == 0, r.stderr
+    r = _run(["-m", "harness.cli", "objects"], no_gl_env)
+    assert r.returncode == 0 and "box_00" in r.stdout, r.stderr
+    r = _run(["-m", "harness.cli", "render", "plans", "--scenes", str(tmp_path), "--out", str(tmp_path / "v.mp4")],
+             no_gl_env)
+    assert r.returncode == 2 and "libosmesa6" in r.stderr and "Traceback" not in r.stderr
+    lines = [x for x in r.stderr.splitlines() if x.strip()]
+    assert len(lines) == 1, r.stderr
+
+
+def test_demo_scores_everything_and_skips_the_videos(no_gl_env, tmp_path):
+    """The demo runs grasp-synth, grasp-eval, clutter-make and plan-eval and writes the report."""
+    out = tmp_path / "demo"
+    r = _run(["-m", "harness.cli", "demo", "--out", str(out), "--quiet"], no_gl_env)
+    assert r.returncode == 0, r.stderr
+    skipped = [x for x in r.stderr.splitlines() if "videos skipped" in x]
+    assert len(skipped) == 1 and "libosmesa6" in skipped[0]
+    assert (out / "report.html").exists() and (out / "plan_ompl" / "summary.json").exists()
+    assert not (out / "videos").exists()
