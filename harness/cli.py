@@ -76,14 +76,17 @@ def cmd_grasp_eval(args) -> int:
 
 def cmd_grasp_synth(args) -> int:
     from harness.grasp.synth import synthesize
-    from harness.sim.objects import object_names
+    from harness.sim.objects import expand_object_refs
 
     try:
-        objects = list(object_names(args.objects))
+        objects = expand_object_refs(args.objects)
     except ValueError as e:
         raise InputError(str(e)) from None
+    if not args.object_scale > 0:
+        raise InputError(f"--object-scale must be > 0, got {args.object_scale}")
     report = synthesize(objects, args.n_per_object, args.out, hand=args.hand, protocol=_protocol(args),
-                        workers=args.workers, seed=args.seed, progress=not args.quiet)
+                        workers=args.workers, seed=args.seed, progress=not args.quiet,
+                        object_scale=args.object_scale)
     print(json.dumps(report, indent=2))
     return 0
 
@@ -212,7 +215,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("grasp-synth", help="data engine: sample grasps that pass the push test",
                        description="Make training grasps: sample hand placements on each object, close the fingers until they touch, keep those that pass the push test. Writes OUT (a grasp file grasp-eval reads) and OUT.stats.json; a killed run resumes.")
-    s.add_argument("--objects", default="train", help="train, test, all, or comma-separated names")
+    s.add_argument("--objects", default="train",
+                   help="comma-separated, mixed freely: train, test, all, built-in names, mesh files "
+                        "(.obj/.stl/.ply) and directories of them")
+    s.add_argument("--object-scale", type=float, default=1.0, help="scale applied to mesh files (e.g. 0.001 for mm)")
     s.add_argument("--n-per-object", type=int, default=100, help="candidates per object")
     s.add_argument("--out", required=True, help="output .npz (stats go to OUT.stats.json)")
     s.add_argument("--hand", choices=["shadow", "panda-gripper"], default="shadow")

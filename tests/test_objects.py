@@ -61,3 +61,36 @@ def test_user_mesh_is_decomposed_cached_and_evaluated(tmp_path, monkeypatch):
     assert fresh is not scene and fresh.obj.depth(np.array([[0.025, 0.0, 0.0]]))[0] < 0  # no ring wall there now
     with pytest.raises(ResumeMismatch):
         evaluate_file(f, tmp_path / "ev", get_protocol(), progress=False)
+
+
+def test_data_engine_on_a_directory_of_user_meshes(tmp_path, capsys):
+    """grasp-synth on trimesh-made meshes (a box, a capsule in millimetres, a ring) and a broken
+    file: the broken one is skipped in one line, and grasp-eval re-scores the rest unchanged."""
+    import json
+
+    from harness.cli import main
+    from harness.contract import load_grasp_file
+
+    meshes = tmp_path / "meshes"
+    meshes.mkdir()
+    (trimesh.creation.box(extents=[40, 50, 60])).export(meshes / "box.stl")
+    trimesh.creation.capsule(height=40, radius=18).export(meshes / "capsule.obj")
+    trimesh.creation.annulus(r_min=15, r_max=35, height=30, sections=24).export(meshes / "ring.stl")
+    (meshes / "broken.ply").write_text("not a mesh")
+    out = tmp_path / "user.npz"
+    args = ["grasp-synth", "--objects", f"{meshes},box_00", "--object-scale", "0.001", "--n-per-object", "6",
+            "--out", str(out), "--quiet"]
+    assert main(args) == 0
+    captured = capsys.readouterr()
+    report = json.loads(captured.out)
+    assert [x for x in captured.err.splitlines() if "broken.ply" in x] == \
+        [x for x in captured.err.splitlines() if x.startswith("grasp-synth: skipping")]
+    assert list(report["skipped"]) == [str((meshes / "broken.ply").resolve())]
+    gf = load_grasp_file(out)
+    named = set(gf.objects)
+    assert {str((meshes / n).resolve()) for n in ("box.stl", "capsule.obj", "ring.stl")} & named  # meshes kept grasps
+    assert all(s == (0.001 if o.endswith((".stl", ".obj")) else 1.0) for o, s in zip(gf.objects, gf.scales))
+    s = evaluate_file(out, tmp_path / "ev", get_protocol(), progress=False)
+    assert s["n_grasps"] == report["n_grasps"] > 0 and s["success_rate"] == 1.0  # the engine's verdicts again
+    assert main(args) == 0  # a rerun resumes: nothing is redone
+    assert json.loads(capsys.readouterr().out)["objects_this_run"] == 0

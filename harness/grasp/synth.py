@@ -148,13 +148,28 @@ class GraspSynth:
 
 
 def _synth_task(args) -> dict:
-    obj_name, obj_index, hand_name, n, seed, proto, cfg = args
+    obj_name, obj_index, scale, hand_name, n, seed, proto, cfg = args
     from harness.grasp.evaluate import scene_for
 
-    scene, _ = scene_for(hand_name, obj_name)
+    try:
+        scene, _ = scene_for(hand_name, obj_name, scale)
+    except Exception as e:  # noqa: BLE001 - e.g. convex parts MuJoCo refuses to compile
+        return {"object": obj_name, "counts": {"candidates": 0}, "qpos": [],
+                "error": f"{obj_name} cannot be simulated: {type(e).__name__}: {e}"}
     synth = GraspSynth(scene, PushProtocol.from_dict(proto), SynthConfig(**cfg))
     kept, counts = synth.run(n, np.random.default_rng([seed, obj_index]))
     return {"object": obj_name, "counts": counts, "qpos": [g.tolist() for g in kept]}
+
+
+def _object_seed(ref: str, scale: float, builtin_index: dict[str, int]) -> int:
+    """Built-ins: their index; a mesh: a number from its bytes and scale, so its candidates do
+    not depend on where the file lies or which other objects run with it."""
+    if ref in builtin_index:
+        return builtin_index[ref]
+    import hashlib
+
+    digest = hashlib.sha256(Path(ref).read_bytes() + f"|{scale!r}".encode()).hexdigest()
+    return 1_000 + int(digest[:12], 16)
 
 
 def stats_path_for(out: str | Path) -> Path:
@@ -165,12 +180,15 @@ def stats_path_for(out: str | Path) -> Path:
 def synthesize(
     objects: list[str], n_per_object: int, out: str | Path, hand: str = "shadow",
     protocol: PushProtocol | None = None, workers: int = 1, seed: int = 0,
-    config: SynthConfig = SynthConfig(), progress: bool = True,
+    config: SynthConfig = SynthConfig(), progress: bool = True, object_scale: float = 1.0,
 ) -> dict:
-    """Run the data engine over ``objects``; write the grasp file and its joint stats.
+    """Run the data engine over ``objects`` (built-in names or mesh paths); write the grasp
+    file and its joint stats.
 
-    Per-object results are kept in ``OUT.parts/`` so a killed run resumes where it
-    stopped. Returns a report with the yield and counts by outcome.
+    Mesh files are loaded as grasp-eval loads them (trimesh, ``object_scale``, CoACD, the
+    same cache); one that cannot be read or simulated is reported in one line and skipped,
+    and the others go on. Per-object results are kept in ``OUT.parts/`` so a killed run
+    resumes where it stopped. Returns a report with the yield and counts by outcome.
     """
     import dataclasses
     import sys
@@ -181,17 +199,30 @@ def synthesize(
     from harness.parallel import worker_pool
     from harness.results import ResultStore, write_json
     from harness.sim.hands import get_hand
-    from harness.sim.objects import builtin_objects
+    from harness.sim.objects import builtin_objects, is_mesh_ref, resolve_object
 
     protocol = protocol or get_protocol()
     spec = get_hand(hand)
     out = Path(out)
     meta = {"objects": list(objects), "n_per_object": n_per_object, "hand": hand, "seed": seed,
             "protocol": protocol.to_dict(), "config": dataclasses.asdict(config)}
+    if object_scale != 1.0:
+        meta["object_scale"] = object_scale
     store = ResultStore(out.with_name(out.name + ".parts"), "objects.jsonl", meta, key="object")
     index = {n: i for i, n in enumerate(builtin_objects())}
-    todo = [(o, index[o], hand, n_per_object, seed, protocol.to_dict(), dataclasses.asdict(config))
-            for o in objects if o not in store]
+    skipped: dict[str, str] = {}
+    todo = []
+    for o in objects:
+        if o in store:
+            continue
+        try:
+            resolve_object(o, object_scale)  # a mesh is read and split here, once, into the cache
+        except ValueError as e:
+            skipped[o] = str(e)
+            print(f"grasp-synth: skipping {o}: {e}", file=sys.stderr)
+            continue
+        todo.append((o, _object_seed(o, object_scale, index), object_scale if is_mesh_ref(o) else 1.0, hand,
+                     n_per_object, seed, protocol.to_dict(), dataclasses.asdict(config)))
     t0 = time.perf_counter()
     with tqdm(total=len(objects), initial=len(objects) - len(todo), desc="grasp-synth",
               unit="object", disable=not progress, file=sys.stderr) as bar:
@@ -201,7 +232,11 @@ def synthesize(
             pool = worker_pool(workers)
             results = pool.imap_unordered(_synth_task, todo)
         for r in results:
-            store.append(r)
+            if r.get("error"):
+                skipped[r["object"]] = r["error"]
+                print(f"grasp-synth: skipping {r['object']}: {r['error']}", file=sys.stderr)
+            else:
+                store.append(r)
             bar.update(1)
         if workers > 1:
             pool.close()
@@ -212,7 +247,9 @@ def synthesize(
     arr = np.asarray(qpos, float).reshape(-1, spec.dim)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.stem + ".tmp.npz")
-    np.savez(tmp, qpos=arr, object=np.asarray(names, dtype=str), hand=np.asarray(hand))
+    scales = np.asarray([object_scale if is_mesh_ref(n) else 1.0 for n in names], float)
+    extra = {"object_scale": scales} if object_scale != 1.0 else {}
+    np.savez(tmp, qpos=arr, object=np.asarray(names, dtype=str), hand=np.asarray(hand), **extra)
     tmp.replace(out)
     joints = arr[:, 9:]
     stats = {
@@ -226,6 +263,8 @@ def synthesize(
     for r in rows:
         for k, v in r["counts"].items():
             counts[k] = counts.get(k, 0) + v
-    return {"n_grasps": int(len(arr)), "n_objects": len(rows), "counts": counts,
+    return {"n_grasps": int(len(arr)), "n_objects": len(rows), "counts": counts, "skipped": skipped,
+            "per_object": {r["object"]: {"candidates": r["counts"]["candidates"], "kept": len(r["qpos"])}
+                           for r in rows},
             "objects_this_run": len(todo), "seconds_this_run": round(time.perf_counter() - t0, 2), "out": str(out),
             "stats": str(stats_path_for(out))}

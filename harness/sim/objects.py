@@ -244,6 +244,35 @@ def object_names(split: str) -> tuple[str, ...]:
     return names
 
 
+def expand_object_refs(spec: str) -> list[str]:
+    """Objects named by a comma-separated ``spec`` of splits (train, test, all), built-in
+    names, mesh files (OBJ, STL, PLY) and directories (every mesh file in them, sorted),
+    mixed freely. Mesh paths come back absolute, so a grasp file that names them can be
+    read from anywhere; duplicates are dropped, order is kept."""
+    out: list[str] = []
+    for item in (x.strip() for x in spec.split(",")):
+        if not item:
+            continue
+        path = Path(item).expanduser()
+        if item in builtin_split():
+            refs = list(builtin_split()[item])
+        elif item in builtin_objects():
+            refs = [item]
+        elif path.is_dir():
+            refs = sorted(str(p.resolve()) for p in path.iterdir() if p.is_file() and is_mesh_ref(p.name))
+            if not refs:
+                raise ValueError(f"directory {item!r} holds no .obj, .stl or .ply file")
+        elif is_mesh_ref(item):
+            refs = [str(path.resolve())]
+        else:
+            raise ValueError(f"unknown object {item!r}: not train/test/all, a built-in name, a mesh file "
+                             "(.obj/.stl/.ply) or a directory of them")
+        out += [r for r in refs if r not in out]
+    if not out:
+        raise ValueError("no objects given")
+    return out
+
+
 # ---------------------------------------------------------------- user meshes
 
 def cache_dir() -> Path:
