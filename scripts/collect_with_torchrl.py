@@ -35,7 +35,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     logger = CSVLogger("clutter_l2", log_dir=args.log_dir)
-    kw = dict(frames_per_batch=args.frames_per_batch, total_frames=args.frames)
+    # The harness's modules find episode starts from the "step" key, not from an InitTracker.
+    kw = dict(frames_per_batch=args.frames_per_batch, total_frames=args.frames, auto_register_policy_transforms=False)
     # Workers build the policy from the factory: handing TorchRL 0.15 a module here makes
     # it start a weight-sync scheme that deadlocks at interpreter exit.
     collector = (Collector(make_env, make_policy(), **kw) if args.workers <= 1

@@ -107,14 +107,14 @@ def test_plan_eval_scores_a_tensordict_module_like_the_builtin(clutter, tmp_path
 def test_collectors_run_both_envs():
     from torchrl.collectors import Collector, MultiSyncCollector
 
-    c = Collector(clutter_env, l2_module(), frames_per_batch=20, total_frames=40)
+    c = Collector(clutter_env, l2_module(), frames_per_batch=20, total_frames=40, auto_register_policy_transforms=False)
     batches = [b for b in c]
     c.shutdown()
     assert len(batches) == 2 and batches[0]["next", "reward"].numel() == 20
     # policy_factory, not a module: a module policy makes TorchRL 0.15 start a weight-sync
     # scheme whose __del__ deadlocks at interpreter exit.
     m = MultiSyncCollector([grasp_env, grasp_env], policy_factory=zero_grasp_player, frames_per_batch=4,
-                           total_frames=4)
+                           total_frames=4, auto_register_policy_transforms=False)
     got = [b for b in m]
     m.shutdown()
     assert got and got[0]["next", "status"].numel() == 4
@@ -229,19 +229,22 @@ def test_a_grasp_file_player_refuses_the_wrong_object(known_good):
         env.rollout(1, GraspFilePlayer(known_good, env_objects=env.objects))
 
 
-def test_video_recorder_and_csv_logger_record_episodes(tmp_path):
+def test_video_recorder_writes_a_playable_mp4(tmp_path):
+    import imageio.v2 as imageio
     from torchrl.envs import TransformedEnv
     from torchrl.record import VideoRecorder
-    from torchrl.record.loggers import CSVLogger
 
-    logger = CSVLogger("demo", log_dir=str(tmp_path))
+    from harness.envs import MP4CSVLogger
+
+    logger = MP4CSVLogger("demo", log_dir=str(tmp_path))
     env = TransformedEnv(FrankaClutterEnv(from_pixels=True, pixels_shape=(96, 128)),
-                         VideoRecorder(logger, tag="plan", in_keys=["pixels"]))
+                         VideoRecorder(logger, tag="plan", in_keys=["pixels"], skip=1))
     env.rollout(4, l2_module())
     env.transform.dump()
     logger.log_scalar("success", 1.0)
-    files = [p for p in tmp_path.rglob("*") if p.is_file()]
-    assert any("plan" in p.name for p in files)
+    (video,) = tmp_path.rglob("plan_*.mp4")
+    frames = list(imageio.get_reader(video, format="FFMPEG").iter_data())
+    assert len(frames) >= 4 and frames[0].shape == (96, 128, 3) and frames[-1].std() > 5
 
 
 def test_demo_writes_its_files(tmp_path):
@@ -323,3 +326,16 @@ def test_missing_gl_library_is_named(monkeypatch):
     monkeypatch.setattr(ctypes.util, "find_library", lambda name: None)
     with pytest.raises(render.RenderError, match="apt-get install -y libosmesa6"):
         render.check_gl()
+
+
+def test_the_collector_example_runs_without_warnings(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).parents[1] / "scripts" / "collect_with_torchrl.py"
+    r = subprocess.run([sys.executable, "-W", "error::FutureWarning", str(script), "--frames", "40",
+                        "--frames-per-batch", "20", "--workers", "1", "--log-dir", str(tmp_path)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "batch 1:" in r.stdout and "Warning" not in r.stderr

@@ -36,7 +36,7 @@ ctypes.CDLL.__init__ = _cdll_init
 def no_gl_env(tmp_path_factory):
     site = tmp_path_factory.mktemp("hide_gl")
     (site / "sitecustomize.py").write_text(HIDE_GL)
-    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
     env["PYTHONPATH"] = os.pathsep.join([str(site), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
     return env
 
