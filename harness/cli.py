@@ -291,7 +291,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.fn(args)
     except (InputError, ResumeMismatch, DatasetError, RenderError, ValueError) as e:
-        print(f"harness {args.cmd}: error: {e}", file=sys.stderr)
+        message = " ".join(str(e).split())  # one line, whatever the exception held
+        print(f"harness {args.cmd}: error: {message}", file=sys.stderr)
         return EXIT_INPUT
 
 

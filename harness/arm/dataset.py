@@ -187,8 +187,11 @@ def load_scene(root: str | Path, sid: int) -> tuple[ClutterScene, np.ndarray]:
         cloud = np.load(d / "cloud.npy")
     except Exception as e:  # noqa: BLE001
         raise DatasetError(f"scene {sid} in {root} is missing or corrupt: {e}") from None
-    if cloud.ndim != 2 or cloud.shape[1] != 3:
-        raise DatasetError(f"scene {sid}: cloud.npy has shape {cloud.shape}, expected (N, 3)")
+    if cloud.ndim != 2 or cloud.shape[1] != 3 or not np.issubdtype(cloud.dtype, np.number):
+        raise DatasetError(f"scene {sid}: cloud.npy has shape {cloud.shape} and dtype {cloud.dtype}, "
+                           "expected (N, 3) numbers")
+    if not np.isfinite(cloud).all():
+        raise DatasetError(f"scene {sid}: cloud.npy holds NaN or inf")
     return scene, cloud
 
 
@@ -206,4 +209,10 @@ def load_trajectories(root: str | Path, sid: int) -> list[np.ndarray]:
             wp, off = z["waypoints"], z["offsets"]
     except Exception as e:  # noqa: BLE001
         raise DatasetError(f"scene {sid} in {root}: trajectories.npz is missing or corrupt: {e}") from None
+    d = f"scene {sid} in {root}: trajectories.npz"
+    if wp.ndim != 2 or wp.shape[1] != 7 or not np.issubdtype(wp.dtype, np.number) or not np.isfinite(wp).all():
+        raise DatasetError(f"{d} is corrupt: waypoints must be finite numbers of shape (M, 7), got {wp.shape}")
+    if (off.ndim != 1 or not np.issubdtype(off.dtype, np.integer) or len(off) == 0 or off[0] != 0
+            or off[-1] != len(wp) or (np.diff(off) < 0).any()):
+        raise DatasetError(f"{d} is corrupt: offsets must rise from 0 to the number of waypoints ({len(wp)})")
     return [wp[off[k]:off[k + 1]] for k in range(len(off) - 1)]

@@ -154,9 +154,10 @@ def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Pa
     ds = load_dataset(root)
     ids = scene_ids(root, split)
     tasks = []
-    for sid in ids:
+    for sid in ids:  # every file a worker will read is checked here, so a corrupt one exits 2 at once
         n = len(load_problems(root, sid))
         load_scene(root, sid)
+        load_trajectories(root, sid)
         tasks += [(str(root), sid, k, planner, config.to_dict()) for k in range(n)][:problems_per_scene]
     if not tasks:
         raise DatasetError(f"split {split!r} of {root} has no problems")
