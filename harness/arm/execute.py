@@ -87,10 +87,11 @@ def check_action(target, limits: np.ndarray, tol: float) -> np.ndarray:
 class Executor:
     """Runs episodes on one scene's compiled model (built with its contact sensors)."""
 
-    def __init__(self, arm: ArmModel, config: ExecConfig = ExecConfig()):
+    def __init__(self, arm: ArmModel, config: ExecConfig = ExecConfig(), data: mujoco.MjData | None = None):
+        """``data``: an ``MjData`` of ``arm.model`` to run in (a dm_control ``Physics``'s, say)."""
         self.arm, self.config = arm, config
         m = arm.model
-        self.data = mujoco.MjData(m)
+        self.data = mujoco.MjData(m) if data is None else data
         self.contacts = ContactMonitor(m, self.data)
         self._lo, self._hi = arm.limits[:, 0] - config.limit_tol, arm.limits[:, 1] + config.limit_tol
         self._is_arm, self._is_world = arm.is_arm_geom, arm.is_world_geom

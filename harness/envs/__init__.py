@@ -5,10 +5,11 @@
     rollout = env.rollout(300, PlannerModule("l2"))
 """
 
+from harness.envs import dm
 from harness.envs.clutter_env import FrankaClutterEnv
 from harness.envs.grasp_env import STATUS, GraspEnv
 from harness.envs.logger import MP4CSVLogger
 from harness.envs.modules import GraspFilePlayer, ModulePlanner, PlannerModule, load_factory
 
 __all__ = ["GraspEnv", "FrankaClutterEnv", "STATUS", "PlannerModule", "GraspFilePlayer", "ModulePlanner",
-           "load_factory", "MP4CSVLogger"]
+           "load_factory", "MP4CSVLogger", "dm"]

@@ -44,6 +44,11 @@ from harness.sim.franka import arm_joint_limits
 F64 = torch.float64
 
 
+def joint_error(q: np.ndarray, q_goal: np.ndarray) -> np.ndarray:
+    """||q - q_goal||_2 over the last axis: the reward is its negative (also in ``harness.envs.dm``)."""
+    return np.sqrt(((np.asarray(q) - np.asarray(q_goal)) ** 2).sum(axis=-1))
+
+
 def builtin_episodes(n_scenes: int = 3, per_scene: int = 3, seed: int = 0) -> list[Episode]:
     """A few scenes of the generator with IK-solved problems, for an env built with no data."""
     out = []
@@ -197,7 +202,7 @@ class FrankaClutterEnv(EnvBase):
             self._last_pen[i], self._last_hit[i] = got.depth_m, got.steps > 0
         out = self._obs()
         B = self.batch_size
-        err = torch.linalg.vector_norm(out["q"] - out["q_goal"], dim=-1).numpy()  # the observed joints
+        err = joint_error(out["q"].numpy(), out["q_goal"].numpy())  # the observed joints
         status = [ex.status for ex in self._execs]
         invalid = np.array([s == "invalid" for s in status])
         ended = np.array([s in ("reached", "unstable", "invalid") for s in status])  # the sim cannot go on
