@@ -158,6 +158,21 @@ def cmd_render(args) -> int:
     return 0
 
 
+def cmd_export_scene(args) -> int:
+    from harness.export import VIEWER, export_clutter, export_grasp
+
+    if (args.grasps is None) == (args.scenes is None):
+        raise InputError("give either --grasps FILE --row I or --scenes DIR --scene K")
+    if args.grasps is not None:
+        path = export_grasp(args.grasps, args.row, args.out, _protocol(args), hand=args.hand)
+    else:
+        if args.scene is None:
+            raise InputError("--scenes needs --scene K")
+        path = export_clutter(args.scenes, args.scene, args.problem, args.out)
+    print(f"wrote {path}; open it with: {VIEWER.format(path)}")
+    return 0
+
+
 def cmd_report(args) -> int:
     from harness.report import write_report
 
@@ -206,7 +221,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--objects", default="test", help="with --policy: train, test, all or names")
     e.add_argument("--n-per-object", type=int, default=8, help="with --policy: grasps asked per object")
     e.add_argument("--out", required=True, help="results directory (reruns resume)")
-    e.add_argument("--hand", choices=["shadow", "panda-gripper"], default=None)
+    e.add_argument("--hand", choices=["shadow", "panda-gripper"], default=None,
+                   help="the hand of the grasps (default: the file's hand entry, else shadow)")
     e.add_argument("--stats", default="default",
                    help="joint mean/std JSON from grasp-synth for the sigma levels; default: the shipped "
                         "training stats of the hand; 'none' turns the sigma levels off")
@@ -221,7 +237,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--object-scale", type=float, default=1.0, help="scale applied to mesh files (e.g. 0.001 for mm)")
     s.add_argument("--n-per-object", type=int, default=100, help="candidates per object")
     s.add_argument("--out", required=True, help="output .npz (stats go to OUT.stats.json)")
-    s.add_argument("--hand", choices=["shadow", "panda-gripper"], default="shadow")
+    s.add_argument("--hand", choices=["shadow", "panda-gripper"], default="shadow", help="the hand to make grasps for")
     s.add_argument("--seed", type=int, default=0, help="candidates of object k come from the seeds (seed, k)")
     protocol_args(s)
     s.set_defaults(fn=cmd_grasp_synth)
@@ -259,14 +275,29 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("what", choices=["grasps", "plans"], help="push tests of a grasp file, or plan executions")
     r.add_argument("grasps", nargs="?", default=None, help="grasps: the grasp file")
     r.add_argument("--rows", default="0", help="grasps: comma-separated row indices")
-    r.add_argument("--hand", choices=["shadow", "panda-gripper"], default=None)
+    r.add_argument("--hand", choices=["shadow", "panda-gripper"], default=None, help="grasps: the hand (default: the file's)")
     r.add_argument("--scenes", default=None, help="plans: dataset directory")
     r.add_argument("--problems", default="0/0", help="plans: SCENE/PROBLEM[,...]")
     r.add_argument("--planner", default="l2", help="plans: l2, ompl, replay or module:factory")
-    r.add_argument("--camera", default="corner", choices=["front", "side", "top", "corner"])
+    r.add_argument("--camera", default="corner", choices=["front", "side", "top", "corner"], help="view point")
     r.add_argument("--out", required=True, help="video file, .mp4 or .gif")
     protocol_args(r)
     r.set_defaults(fn=cmd_render)
+
+    x = sub.add_parser("export-scene", help="write one scene as a self-contained MJCF to open in MuJoCo's viewer",
+                       description="Write a grasp row's scene (the hand at the grasp, in the state its push test "
+                       "starts in) or a clutter problem's scene (keyframes start and goal) as OUT/scene.xml with its "
+                       "meshes in OUT/assets; open it with: python -m mujoco.viewer --mjcf OUT/scene.xml")
+    x.add_argument("--grasps", default=None, help="a grasp file")
+    x.add_argument("--row", type=int, default=0, help="with --grasps: the row")
+    x.add_argument("--hand", choices=["shadow", "panda-gripper"], default=None, help="with --grasps: the hand (default: the file's)")
+    x.add_argument("--protocol", default=DEFAULT_PROTOCOL, help="with --grasps: whose closing sets the keyframe")
+    x.add_argument("--param", action="append", default=[], metavar="KEY=VALUE", help="override a protocol parameter")
+    x.add_argument("--scenes", default=None, help="a clutter-make dataset")
+    x.add_argument("--scene", type=int, default=None, help="with --scenes: the scene id")
+    x.add_argument("--problem", type=int, default=0, help="with --scenes: the problem whose start and goal to key")
+    x.add_argument("--out", required=True, help="output folder")
+    x.set_defaults(fn=cmd_export_scene)
 
     rp = sub.add_parser("report", help="Markdown + HTML report with plots from a results directory",
                         description="Collect every summary.json under DIR into report.md and report.html, with plots and video thumbnails.")
@@ -274,7 +305,11 @@ def build_parser() -> argparse.ArgumentParser:
     rp.set_defaults(fn=cmd_report)
 
     dm = sub.add_parser("demo", help="first look: score data-engine grasps and the l2/ompl planners on built-in "
-                                     "data, render a push test and a plan, write a report (about 15 s)")
+                                     "data, render a push test and a plan, write a report (about 15 s)",
+                        description="A first look, on built-in data with nothing downloaded: make data-engine grasps "
+                        "on three test objects and score them, make a small clutter set and score the l2 and ompl "
+                        "planners on it, render one push test and one plan (skipped with a note when no GL library "
+                        "loads), and write OUT/report.html. Reruns resume.")
     dm.add_argument("--out", default="results/demo", help="results directory (reruns resume)")
     dm.add_argument("--workers", type=int, default=2, help="parallel worker processes")
     dm.add_argument("--quiet", action="store_true", help="no progress bars")

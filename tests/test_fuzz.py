@@ -143,3 +143,17 @@ def test_corrupt_or_truncated_dataset_files_exit_2_in_one_line(tiny, tmp_path_fa
         return
     assert code == 2 and len(err) == 1 and err[0].startswith("harness plan-eval: error:"), err
     assert "scene 0" in err[0]
+
+
+def test_every_command_says_what_it_does_for_the_user():
+    from harness.cli import build_parser
+
+    parser = build_parser()
+    top = parser.format_help()
+    assert "score grasps and arm plans" in top and "call one library function" not in top
+    sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
+    for name, p in sub.choices.items():
+        assert p.description and len(p.description) > 40, name
+        assert "shipped generators" not in p.format_help(), name
+        for action in p._actions:
+            assert action.help, (name, action.dest)

@@ -11,14 +11,13 @@ from __future__ import annotations
 
 import json
 from dataclasses import asdict, dataclass, field
+from functools import lru_cache
 
 import mujoco
 import numpy as np
 
 from harness.sim.franka import ARM_JOINTS, franka_spec
 
-TABLE_HALF = (0.7, 0.8, 0.025)
-TABLE_CENTER = (0.4, 0.0, -0.025)
 N_CLOUD = 4096
 CONTACT_SAMPLES = 20  # physics steps of contact history: one planning step of the executor
 
@@ -111,8 +110,7 @@ class ClutterScene:
 
     def geoms(self) -> list[dict]:
         """The table and obstacles as MuJoCo geom attributes: the one source for spec and MJCF."""
-        out = [dict(name="table", type="box", size=TABLE_HALF, pos=TABLE_CENTER, quat=(1.0, 0, 0, 0),
-                    rgba=(0.55, 0.45, 0.35, 1))]
+        out = [table_geom()]
         for i, o in enumerate(self.obstacles):
             size = o.size if o.kind != "sphere" else (o.size[0],)
             out.append(dict(name=f"obstacle{i}", type=o.kind, size=size, pos=o.pos, quat=o.quat,
@@ -130,6 +128,8 @@ class ClutterScene:
         return "\n".join(lines)
 
     def build_spec(self) -> mujoco.MjSpec:
+        from mjcf_assets import CLUTTER_TABLE
+
         spec = franka_spec()
         spec.modelname = f"clutter_{self.scene_id:04d}"
         spec.option.timestep = 0.002
@@ -142,6 +142,8 @@ class ClutterScene:
                 name=g["name"], type=getattr(mujoco.mjtGeom, f"mjGEOM_{g['type'].upper()}"),
                 size=list(g["size"]) + [0.0] * (3 - len(g["size"])), pos=list(g["pos"]),
                 quat=list(g["quat"]), rgba=list(g["rgba"]), contype=1, conaffinity=1)
+        stage = mujoco.MjSpec.from_file(str(CLUTTER_TABLE))
+        spec.worldbody.add_frame().attach_body(stage.body("viewer"), "stage/", "")  # lights, cameras
         return spec
 
     def point_cloud(self, n: int = N_CLOUD, seed: int = 0, table_share: float = 0.25) -> np.ndarray:
@@ -159,6 +161,20 @@ class ClutterScene:
         pts, _ = trimesh.sample.sample_surface(mesh, 2 * (n - n_table), seed=rng)
         visible = pts[pts[:, 2] > 1e-4]  # bottom faces rest on the table, out of sight
         return np.concatenate([table, visible[: n - n_table]]).astype(np.float32)
+
+
+@lru_cache(maxsize=1)
+def _table_spec() -> tuple:
+    from mjcf_assets import CLUTTER_TABLE
+
+    g = mujoco.MjSpec.from_file(str(CLUTTER_TABLE)).geom("table")
+    return (tuple(float(x) for x in g.size), tuple(float(x) for x in g.pos), tuple(float(x) for x in g.rgba))
+
+
+def table_geom() -> dict:
+    """The table of ``mjcf_assets/clutter_table.xml`` as geom attributes (its top at z = 0)."""
+    size, pos, rgba = _table_spec()
+    return dict(name="table", type="box", size=size, pos=pos, quat=(1.0, 0, 0, 0), rgba=rgba)
 
 
 def _tuples(v):
@@ -230,14 +246,22 @@ class ArmModel:
         return mask
 
     @classmethod
-    def build(cls, scene: ClutterScene, contact_samples: int = CONTACT_SAMPLES) -> "ArmModel":
-        """Compile ``scene`` with the arm's contact sensors (``contact_samples`` readings of
-        history each; see ``harness.arm.contacts``)."""
+    def spec_for(cls, scene: ClutterScene, contact_samples: int = CONTACT_SAMPLES) -> mujoco.MjSpec:
+        """``scene`` with the arm's contact sensors (``contact_samples`` readings of history
+        each; see ``harness.arm.contacts``): what ``build`` compiles."""
         from harness.arm.contacts import add_contact_sensors
 
         spec = scene.build_spec()
         add_contact_sensors(spec, contact_samples)
-        m = spec.compile()
+        return spec
+
+    @classmethod
+    def build(cls, scene: ClutterScene, contact_samples: int = CONTACT_SAMPLES) -> "ArmModel":
+        return cls.from_model(scene, cls.spec_for(scene, contact_samples).compile())
+
+    @classmethod
+    def from_model(cls, scene: ClutterScene, m: mujoco.MjModel) -> "ArmModel":
+        """The indices of a compiled model of ``scene`` (``build``'s, or one read from a file)."""
         jids = [m.joint(n).id for n in ARM_JOINTS]
         acts = [a for a in range(m.nu) if m.actuator_trnid[a, 0] in jids]
         acts.sort(key=lambda a: jids.index(m.actuator_trnid[a, 0]))

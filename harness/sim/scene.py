@@ -23,9 +23,16 @@ N_HAND_POINTS = 3200
 CONTACT_LINK_M = 0.002  # a hand link this close to the object (or inside it) is in contact
 
 
-def add_object(spec: mujoco.MjSpec, obj: ObjectAsset, friction: float = 1.0) -> None:
-    body = spec.worldbody.add_body(name=OBJECT_BODY)
-    body.add_freejoint(name="object_root")
+def add_object(spec: mujoco.MjSpec, obj: ObjectAsset, friction: float = 1.0,
+               frame: mujoco.MjsBody | None = None) -> None:
+    """The object's body, on a free joint, with one geom per convex part. ``frame``: the
+    stage's object body, whose name, pose and joint name it takes (not its placeholder mass)."""
+    if frame is None:
+        body = spec.worldbody.add_body(name=OBJECT_BODY)
+        body.add_freejoint(name="object_root")
+    else:
+        body = spec.worldbody.add_body(name=frame.name, pos=list(frame.pos), quat=list(frame.quat))
+        body.add_freejoint(name=frame.joints[0].name)
     for i, part in enumerate(obj.parts):
         kw = dict(name=f"object_part{i}", pos=list(part.pos), quat=list(part.quat),
                   density=obj.density, contype=1, conaffinity=1, condim=4,
@@ -213,11 +220,33 @@ def _coupling(m: mujoco.MjModel, hand: HandSpec, jids: list[int]) -> np.ndarray:
     return np.array(rows, float).reshape(-1, 6)
 
 
-def build_scene(hand: HandSpec, obj: ObjectAsset, n_hand_points: int = N_HAND_POINTS) -> GraspScene:
+def compose_grasp_spec(hand: HandSpec, obj: ObjectAsset) -> mujoco.MjSpec:
+    """The hand's MJCF on the stage of ``mjcf_assets/grasp_stage.xml``: its object frame and
+    free joint, its gravity, and its lights and cameras (the static ``viewer`` body)."""
+    from mjcf_assets import GRASP_STAGE
+
+    stage = mujoco.MjSpec.from_file(str(GRASP_STAGE))
     spec = hand.build()
-    add_object(spec, obj)
-    spec.option.gravity = [0.0, 0.0, 0.0]
-    m = spec.compile()
+    for b in stage.worldbody.bodies:
+        if b.mocap and not (spec.body(b.name) and spec.body(b.name).mocap):
+            raise ValueError(f"{hand.name}: the stage hangs the hand from mocap body {b.name!r}, "
+                             "which the hand's builder does not provide")
+    add_object(spec, obj, frame=stage.body(OBJECT_BODY))
+    spec.option.gravity = list(stage.option.gravity)
+    spec.visual.global_.offwidth = max(spec.visual.global_.offwidth, stage.visual.global_.offwidth)
+    spec.visual.global_.offheight = max(spec.visual.global_.offheight, stage.visual.global_.offheight)
+    spec.worldbody.add_frame().attach_body(stage.body("viewer"), "stage/", "")
+    return spec
+
+
+def build_scene(hand: HandSpec, obj: ObjectAsset, n_hand_points: int = N_HAND_POINTS) -> GraspScene:
+    return scene_from_model(hand, obj, compose_grasp_spec(hand, obj).compile(), n_hand_points)
+
+
+def scene_from_model(hand: HandSpec, obj: ObjectAsset, m: mujoco.MjModel,
+                     n_hand_points: int = N_HAND_POINTS) -> GraspScene:
+    """A ``GraspScene`` over a compiled model of ``hand`` and ``obj`` (``build_scene``'s, or
+    one read back from an exported scene file)."""
     jids = [m.joint(n).id for n in hand.joint_names]
     mocap_body = m.body(MOUNT).id
     act_joint = []
