@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 
 from harness.arm.dataset import DatasetError
@@ -82,8 +83,8 @@ def cmd_grasp_synth(args) -> int:
         objects = expand_object_refs(args.objects)
     except ValueError as e:
         raise InputError(str(e)) from None
-    if not args.object_scale > 0:
-        raise InputError(f"--object-scale must be > 0, got {args.object_scale}")
+    if not (math.isfinite(args.object_scale) and args.object_scale > 0):
+        raise InputError(f"--object-scale must be a finite number > 0, got {args.object_scale}")
     report = synthesize(objects, args.n_per_object, args.out, hand=args.hand, protocol=_protocol(args),
                         workers=args.workers, seed=args.seed, progress=not args.quiet,
                         object_scale=args.object_scale)
@@ -238,7 +239,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--n-per-object", type=int, default=100, help="candidates per object")
     s.add_argument("--out", required=True, help="output .npz (stats go to OUT.stats.json)")
     s.add_argument("--hand", choices=["shadow", "panda-gripper"], default="shadow", help="the hand to make grasps for")
-    s.add_argument("--seed", type=int, default=0, help="candidates of object k come from the seeds (seed, k)")
+    s.add_argument("--seed", type=int, default=0, help="a built-in object's candidates come from (seed, its index), a mesh's from (seed, its bytes and scale)")
     protocol_args(s)
     s.set_defaults(fn=cmd_grasp_synth)
 

@@ -51,11 +51,15 @@ def run_demo(out: str | Path = "results/demo", workers: int = 2, progress: bool 
     if videos_skipped is None:
         from harness.video import render_grasps, render_plans
 
-        if not (videos / "grasp_push.mp4").exists():
-            render_grasps(grasps, [0], videos / "grasp_push.mp4", protocol)
-        if not (videos / "plan_ompl.mp4").exists():
-            first = load_dataset(scenes)["split"]["test"][0]
-            render_plans(scenes, [(first, 0)], "ompl", videos / "plan_ompl.mp4")
+        try:
+            if not (videos / "grasp_push.mp4").exists():
+                render_grasps(grasps, [0], videos / "grasp_push.mp4", protocol)
+            if not (videos / "plan_ompl.mp4").exists():
+                first = load_dataset(scenes)["split"]["test"][0]
+                render_plans(scenes, [(first, 0)], "ompl", videos / "plan_ompl.mp4")
+        except RenderError as e:  # the library loads but no GL context can be made
+            videos_skipped = str(e)
+            print(f"harness demo: videos skipped: {e}", file=sys.stderr)
     md, page = write_report(out)
     report = {
         "grasp": {k: g[k] for k in ("n_grasps", "success_rate", "penetration_mm_mean", "diversity_rad")},

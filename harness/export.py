@@ -1,8 +1,11 @@
 """``harness export-scene``: one benchmark scene as a self-contained MJCF folder.
 
-    OUT/scene.xml     the composed model the evaluator runs (hand or arm from the
-                      gymnasium-robotics wheel, this project's stage or table, the object or
-                      obstacles), with the state to look at as keyframes
+    OUT/scene.xml     the composed model (hand or arm from the gymnasium-robotics wheel,
+                      this project's stage or table, the object or obstacles), with the state
+                      to look at as keyframes. It is the model before a protocol's physics:
+                      a grasp protocol's damping, masses, gains and options are applied by the
+                      evaluator to a copy of it (harness.grasp.physics), so pressing play in
+                      the viewer runs the model's own dynamics, not the protocol's
     OUT/assets/       every mesh file it reads, copied, so the folder can move
 
     python -m mujoco.viewer --mjcf OUT/scene.xml
@@ -48,7 +51,7 @@ def _write(spec: mujoco.MjSpec, out: Path) -> Path:
 
 def export_grasp(grasps: str | Path, row: int, out: str | Path, protocol, hand: str | None = None) -> Path:
     from harness.contract import InputError, load_grasp_file, validate_grasp
-    from harness.grasp.squeeze import closing
+    from harness.grasp.squeeze import closing, start_targets
     from harness.sim.hands import get_hand
     from harness.sim.objects import resolve_object
     from harness.sim.scene import compose_grasp_spec, scene_from_model
@@ -68,7 +71,7 @@ def export_grasp(grasps: str | Path, row: int, out: str | Path, protocol, hand: 
     d = mujoco.MjData(m)
     scene.set_grasp(d, q)
     plan = closing(scene, d, q, protocol)
-    scene.set_grasp(d, q, joints=plan.start, targets=plan.targets[0][0])
+    scene.set_grasp(d, q, joints=plan.start, targets=start_targets(plan, protocol))
     spec.add_key(name="grasp", qpos=d.qpos.tolist(), mpos=d.mocap_pos.ravel().tolist(),
                  mquat=d.mocap_quat.ravel().tolist(), ctrl=d.ctrl.tolist())
     return _write(spec, Path(out))

@@ -46,7 +46,8 @@ def main() -> None:
         nxt = batch["next"]
         ended = nxt["done"].squeeze(-1)
         n_ended = int(ended.sum())
-        success = float(nxt["terminated"].squeeze(-1)[ended].float().mean()) if n_ended else float("nan")
+        reached = nxt["terminated"].squeeze(-1) & ~nxt["invalid"].squeeze(-1)  # (unstable ends are rare)
+        success = float(reached[ended].float().mean()) if n_ended else float("nan")
         collisions = float(nxt["collision"].float().mean())
         reward = float(nxt["reward"].mean())
         for name, value in (("episodes_ended", n_ended), ("reach_rate", success),

@@ -63,6 +63,6 @@ def test_grasp_dm_env_scores_like_the_native_env(known_good):
     assert np.array_equal(first.observation["cloud"], nxt["cloud"].numpy())
     ts = env.step(q)
     assert ts.last() and ts.discount == 0.0 and ts.reward == nxt["reward"].item() == 1.0
-    for key in ("penetration_mm", "displacement_mm", "status"):
+    for key in ("penetration_mm", "displacement_mm", "status", "episode", "object_id"):
         assert np.array_equal(ts.observation[key], nxt[key].numpy(), equal_nan=True), key
     check_env_specs(DMControlWrapper(dm.load("grasp", obj=obj)))

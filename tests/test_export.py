@@ -1,4 +1,5 @@
-"""Exported scenes open on their own and hold the evaluator's state and physics."""
+"""Exported scenes open on their own and hold the evaluator's state; with the protocol's
+physics applied, the push test on them gives the evaluator's verdict."""
 
 import shutil
 
@@ -11,7 +12,7 @@ from harness.contract import load_grasp_file
 from harness.grasp.evaluate import scene_for
 from harness.grasp.protocol import get_protocol
 from harness.grasp.push_test import push_test
-from harness.grasp.squeeze import closing
+from harness.grasp.squeeze import closing, start_targets
 from harness.sim.hands import get_hand
 from harness.sim.objects import resolve_object
 from harness.sim.scene import scene_from_model
@@ -41,7 +42,7 @@ def test_an_exported_grasp_has_the_evaluators_state_and_verdict(known_good, tmp_
     scene, d = scene_for("shadow", obj)
     scene.set_grasp(d, q)
     plan = closing(scene, d, q, p)
-    scene.set_grasp(d, q, joints=plan.start, targets=plan.targets[0][0])
+    scene.set_grasp(d, q, joints=plan.start, targets=start_targets(plan, p))
     ours, theirs = _poses(scene.model, d), _poses(m2, d2)
     assert set(ours) == set(theirs)
     for name, (pos, quat) in ours.items():
@@ -49,6 +50,13 @@ def test_an_exported_grasp_has_the_evaluators_state_and_verdict(known_good, tmp_
         # MJCF holds about 7 significant digits: orientations agree to 1e-5
         assert min(np.abs(theirs[name][1] - quat).max(), np.abs(theirs[name][1] + quat).max()) < 1e-5, name
     assert np.allclose(d2.ctrl, d.ctrl, atol=1e-9)
+    # the targets the test starts with, in closed form: strict squeezes each closing joint by
+    # 0.05 rad at once; scenediffuser's targets start at the grasp and move at 0.8 rad/s
+    hand = get_hand("shadow")
+    act = scene.act_joint
+    squeeze = 0.05 * np.asarray(hand.close_direction) if protocol == "strict" else np.zeros(24)
+    expected = np.clip((q[9:] + squeeze)[act], scene.ctrl_range[:, 0], scene.ctrl_range[:, 1])
+    assert np.allclose(d2.ctrl, expected, atol=1e-9)
     exported = scene_from_model(get_hand("shadow"), resolve_object(obj), m2)
     a, b = push_test(scene, q, p), push_test(exported, q, p)
     assert a["status"] == b["status"]

@@ -157,3 +157,38 @@ def test_every_command_says_what_it_does_for_the_user():
         assert "shipped generators" not in p.format_help(), name
         for action in p._actions:
             assert action.help, (name, action.dest)
+
+
+@FUZZ
+@given(name=st.sampled_from(CORRUPTIBLE), cut=st.floats(0, 0.95), junk=st.binary(min_size=1, max_size=64))
+def test_clutter_make_refuses_to_resume_over_corrupt_files(tiny, tmp_path_factory, capsys, name, cut, junk):
+    ds = tmp_path_factory.mktemp("badmake") / "ds"
+    shutil.copytree(tiny, ds)
+    f = scene_dir(ds, 1) / name
+    raw = f.read_bytes()
+    f.write_bytes(raw[: int(len(raw) * cut)] + junk)
+    code = main(["clutter-make", "--n-scenes", "2", "--n-test", "1", "--trajectories-per-scene", "1",
+                 "--out", str(ds), "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    if code == 0:  # the cut and the junk left a valid file
+        return
+    assert code == 2 and len(err) == 1 and err[0].startswith("harness clutter-make: error:") and "scene 1" in err[0]
+
+
+@pytest.mark.parametrize("scale", [0.0, -1.0, float("nan"), float("inf")])
+def test_a_bad_mesh_scale_makes_its_row_invalid(tmp_path, scale):
+    import trimesh
+
+    from harness.grasp.evaluate import evaluate_file
+    from harness.grasp.protocol import get_protocol
+
+    mesh = tmp_path / "box.stl"
+    trimesh.creation.box(extents=[0.04, 0.05, 0.06]).export(mesh)
+    q = np.zeros((2, 33))
+    q[:, 3:9] = [1, 0, 0, 0, 1, 0]
+    q[:, 2] = 0.3
+    np.savez(tmp_path / "g.npz", qpos=q, object=np.asarray([str(mesh), "box_00"]), object_scale=[scale, 1.0])
+    evaluate_file(tmp_path / "g.npz", tmp_path / "out", get_protocol(), progress=False, stats="none")
+    rows = [json.loads(x) for x in (tmp_path / "out" / "grasps.jsonl").read_text().splitlines()]
+    assert rows[0]["status"] == "invalid" and "object_scale" in rows[0]["error"]
+    assert rows[1]["status"] == "fail"  # the other row is scored

@@ -126,17 +126,21 @@ def make_dataset(out: str | Path, n_scenes: int = 200, seed: int = 0, n_test: in
     else:
         _atomic_write(mpath, (json.dumps(meta, indent=1, sort_keys=True) + "\n").encode())
     _atomic_write(root / "split.json", (json.dumps(split_ids(n_scenes, n_test, seed)) + "\n").encode())
-    todo = [(str(root), sid, seed, trajectories_per_scene, cfgs) for sid in range(n_scenes)
-            if not (scene_dir(root, sid) / "problems.json").exists()]
+    done = [sid for sid in range(n_scenes) if (scene_dir(root, sid) / "problems.json").exists()]
+    for sid in done:  # a resumed run checks what it keeps: a corrupt scene exits 2, naming it
+        load_scene(root, sid)
+        load_problems(root, sid)
+        load_trajectories(root, sid)
+    todo = [(str(root), sid, seed, trajectories_per_scene, cfgs) for sid in range(n_scenes) if sid not in set(done)]
     t0 = time.perf_counter()
-    done = []
+    built = []
     with tqdm(total=n_scenes, initial=n_scenes - len(todo), desc="clutter-make", unit="scene",
               disable=not progress, file=sys.stderr) as bar:
         if todo:
             # One fresh process per scene: OMPL's seed can only be set once per process.
             with worker_pool(max(1, workers), maxtasksperchild=1) as pool:
                 for r in pool.imap_unordered(_build_scene, todo):
-                    done.append(r)
+                    built.append(r)
                     bar.update(1)
     per_scene = [len(load_problems(root, s)) for s in range(n_scenes)]
     short = [s for s, n in enumerate(per_scene) if n < trajectories_per_scene]
@@ -144,7 +148,7 @@ def make_dataset(out: str | Path, n_scenes: int = 200, seed: int = 0, n_test: in
         print(f"clutter-make: {len(short)} scene(s) got fewer than {trajectories_per_scene} trajectories "
               f"(fewest: {min(per_scene)}, in scene {per_scene.index(min(per_scene))}); see their problems.json "
               "for the rejected poses", file=sys.stderr)
-    return {"out": str(root), "n_scenes": n_scenes, "scenes_built_this_run": len(done),
+    return {"out": str(root), "n_scenes": n_scenes, "scenes_built_this_run": len(built),
             "n_trajectories": sum(per_scene), "min_trajectories_per_scene": min(per_scene),
             "scenes_short_of_target": short, "seconds_this_run": round(time.perf_counter() - t0, 2)}
 
@@ -187,9 +191,9 @@ def load_scene(root: str | Path, sid: int) -> tuple[ClutterScene, np.ndarray]:
         cloud = np.load(d / "cloud.npy")
     except Exception as e:  # noqa: BLE001
         raise DatasetError(f"scene {sid} in {root} is missing or corrupt: {e}") from None
-    if cloud.ndim != 2 or cloud.shape[1] != 3 or not np.issubdtype(cloud.dtype, np.number):
+    if cloud.ndim != 2 or cloud.shape[1] != 3 or not np.issubdtype(cloud.dtype, np.floating):
         raise DatasetError(f"scene {sid}: cloud.npy has shape {cloud.shape} and dtype {cloud.dtype}, "
-                           "expected (N, 3) numbers")
+                           "expected (N, 3) floats")
     if not np.isfinite(cloud).all():
         raise DatasetError(f"scene {sid}: cloud.npy holds NaN or inf")
     return scene, cloud
@@ -210,7 +214,7 @@ def load_trajectories(root: str | Path, sid: int) -> list[np.ndarray]:
     except Exception as e:  # noqa: BLE001
         raise DatasetError(f"scene {sid} in {root}: trajectories.npz is missing or corrupt: {e}") from None
     d = f"scene {sid} in {root}: trajectories.npz"
-    if wp.ndim != 2 or wp.shape[1] != 7 or not np.issubdtype(wp.dtype, np.number) or not np.isfinite(wp).all():
+    if wp.ndim != 2 or wp.shape[1] != 7 or not np.issubdtype(wp.dtype, np.floating) or not np.isfinite(wp).all():
         raise DatasetError(f"{d} is corrupt: waypoints must be finite numbers of shape (M, 7), got {wp.shape}")
     if (off.ndim != 1 or not np.issubdtype(off.dtype, np.integer) or len(off) == 0 or off[0] != 0
             or off[-1] != len(wp) or (np.diff(off) < 0).any()):

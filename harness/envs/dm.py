@@ -116,14 +116,13 @@ class GraspTask(control.Task):
         self._episode, self._row = 0, None
 
     def initialize_episode(self, physics) -> None:
+        if self._row is not None:  # the episode after a scored one
+            self._episode += 1
         self._row = None
         physics.data.mocap_pos[:] = 10.0  # the hand out of view until a grasp is tested
 
     def before_step(self, action, physics) -> None:
         self._row = self.env.score(self.env.objects[0], np.asarray(action, float))
-
-    def after_step(self, physics) -> None:
-        self._episode += 1
 
     def get_observation(self, physics) -> collections.OrderedDict:
         td = self.env._obs(np.asarray([self._episode]), None if self._row is None else [self._row], None)

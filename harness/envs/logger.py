@@ -3,7 +3,7 @@
 ``CSVLogger(video_format="mp4")`` encodes with torchcodec, which is not a dependency (it
 needs FFmpeg libraries of the system and a build matching torch). This logger keeps every
 other behaviour of ``CSVLogger`` and writes ``log_video`` as
-``LOG_DIR/videos/TAG_STEP.mp4`` through the FFmpeg binary that imageio-ffmpeg ships, so a
+``LOG_DIR/EXP_NAME/videos/TAG_STEP.mp4`` (beside the scalars) through the FFmpeg binary that imageio-ffmpeg ships, so a
 ``VideoRecorder(logger, tag=...)`` transform records playable MP4 files anywhere the
 harness installs.
 """
@@ -38,5 +38,5 @@ class MP4CSVLogger(CSVLogger):
         if step is None:
             step = self._videos.get(name, 0)
             self._videos[name] = step + 1
-        path = Path(self.log_dir) / "videos" / f"{name}_{step}.mp4"
+        path = Path(self.experiment.log_dir) / "videos" / f"{name}_{step}.mp4"
         return write_video(path, [np.ascontiguousarray(f) for f in frames], fps=kwargs.get("fps", self._fps))

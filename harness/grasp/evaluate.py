@@ -123,6 +123,8 @@ def evaluate_file(
         if i in store:
             continue
         err = validate_grasp(spec, q)
+        if err is None and is_mesh_ref(obj) and not (np.isfinite(scale) and scale > 0):
+            err = f"object_scale {scale!r} of mesh {obj!r} must be a finite number > 0"
         if err is None:
             key = (obj, scale)
             if key not in mesh_ok:

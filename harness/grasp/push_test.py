@@ -22,7 +22,7 @@ import numpy as np
 
 from harness.grasp.physics import protocol_model
 from harness.grasp.protocol import PushProtocol
-from harness.grasp.squeeze import closing
+from harness.grasp.squeeze import closing, start_targets
 from harness.sim.scene import GraspScene
 from harness.sim.stability import bad_state_warning
 
@@ -147,7 +147,7 @@ def push_test(scene: GraspScene, grasp: np.ndarray, protocol: PushProtocol, obse
                  "coupling_rad": round(scene.coupling_rad(np.asarray(grasp[9:], float)), 4)}
     plan = closing(scene, d, grasp, p)
     ramp = p.hand_max_speed is not None
-    scene.set_grasp(d, grasp, joints=plan.start, targets=plan.start if ramp else plan.targets[0][0], model=m)
+    scene.set_grasp(d, grasp, joints=plan.start, targets=start_targets(plan, p), model=m)
     disp: dict = {}
     rot: dict = {}
     if p.pregrasp_max_penetration_mm is not None:

@@ -86,3 +86,9 @@ def closing(scene: GraspScene, data: mujoco.MjData, grasp: np.ndarray, protocol:
     hold = max(1, protocol.steps(protocol.approach_s / w))
     targets = [(a + (k / w) * (b - a), hold) for a, b in ((pre, q), (q, squeeze)) for k in range(1, w + 1)]
     return Closing(pre, targets)
+
+
+def start_targets(plan: Closing, protocol: PushProtocol) -> np.ndarray:
+    """The position targets a test starts with: the first closing target, or, when targets
+    move at ``hand_max_speed``, the starting joints they move from."""
+    return plan.start if protocol.hand_max_speed is not None else plan.targets[0][0]

@@ -155,7 +155,7 @@ def _synth_task(args) -> dict:
         scene, _ = scene_for(hand_name, obj_name, scale)
     except Exception as e:  # noqa: BLE001 - e.g. convex parts MuJoCo refuses to compile
         return {"object": obj_name, "counts": {"candidates": 0}, "qpos": [],
-                "error": f"{obj_name} cannot be simulated: {type(e).__name__}: {e}"}
+                "error": " ".join(f"{obj_name} cannot be simulated: {type(e).__name__}: {e}".split())}
     synth = GraspSynth(scene, PushProtocol.from_dict(proto), SynthConfig(**cfg))
     kept, counts = synth.run(n, np.random.default_rng([seed, obj_index]))
     return {"object": obj_name, "counts": counts, "qpos": [g.tolist() for g in kept]}
@@ -191,6 +191,7 @@ def synthesize(
     resumes where it stopped. Returns a report with the yield and counts by outcome.
     """
     import dataclasses
+    import hashlib
     import sys
     import time
 
@@ -208,6 +209,10 @@ def synthesize(
             "protocol": protocol.to_dict(), "config": dataclasses.asdict(config)}
     if object_scale != 1.0:
         meta["object_scale"] = object_scale
+    meshes = {o: hashlib.sha256(Path(o).read_bytes()).hexdigest() for o in objects
+              if is_mesh_ref(o) and Path(o).is_file()}
+    if meshes:  # a mesh changed on disk is another run, as for grasp-eval
+        meta["mesh_sha256"] = meshes
     store = ResultStore(out.with_name(out.name + ".parts"), "objects.jsonl", meta, key="object")
     index = {n: i for i, n in enumerate(builtin_objects())}
     skipped: dict[str, str] = {}
@@ -218,8 +223,8 @@ def synthesize(
         try:
             resolve_object(o, object_scale)  # a mesh is read and split here, once, into the cache
         except ValueError as e:
-            skipped[o] = str(e)
-            print(f"grasp-synth: skipping {o}: {e}", file=sys.stderr)
+            skipped[o] = " ".join(str(e).split())
+            print(f"grasp-synth: skipping {o}: {skipped[o]}", file=sys.stderr)
             continue
         todo.append((o, _object_seed(o, object_scale, index), object_scale if is_mesh_ref(o) else 1.0, hand,
                      n_per_object, seed, protocol.to_dict(), dataclasses.asdict(config)))
