@@ -195,7 +195,7 @@ def cmd_objects(args) -> int:
 
     split = builtin_split()
     for name, obj in builtin_objects().items():
-        which = "test" if name in split["test"] else "train"
+        which = next(k for k in ("test", "novel", "train") if name in split[k])
         kinds = "+".join(p.kind for p in obj.parts)
         print(f"{name:14s} {which:5s} {kinds}")
     return 0
@@ -317,7 +317,7 @@ def build_parser() -> argparse.ArgumentParser:
     dm.set_defaults(fn=cmd_demo)
 
     o = sub.add_parser("objects", help="list the built-in objects and their split",
-                       description="List the 58 built-in objects: name, train or test, and their convex parts.")
+                       description="List the 82 built-in objects: name, split (train, test or novel) and their convex parts.")
     o.set_defaults(fn=cmd_objects)
     return p
 

@@ -17,7 +17,7 @@ from harness.grasp.protocol import get_protocol
 from harness.grasp.push_test import push_test
 from harness.grasp.synth import GraspSynth, synthesize
 from harness.sim.hands import get_hand
-from harness.sim.objects import builtin_objects
+from harness.sim.objects import builtin_objects, resolve_object
 from harness.sim.transforms import matrix_to_rot6d, rot6d_to_matrix
 
 STRICT = get_protocol("strict")
@@ -64,6 +64,7 @@ def test_grasp_summary_matches_hand_computed_rows():
     assert s["contact_links_mean"] == approx((5 + 7 + 3 + 6 + 2) / 5)
     assert s["coupling_rad_mean"] == approx((0 + 0.1 + 0 + 0.2 + 0) / 5)
     assert s["penetration_cap_mm"] == 10.0
+    assert s["success_rate_pen_3mm"] == approx(2 / 6)  # rows 0 (1 mm) and 3 (2 mm)
     assert s["per_object"]["a"] == approx({"n_grasps": 3, "n_success": 2, "success_rate": 2 / 3,
                                            "success_rate_pen_ok": 1 / 3, "penetration_mm_mean": 16 / 3,
                                            "self_penetration_mm_mean": 1.0, "contact_links_mean": 5.0,
@@ -220,3 +221,23 @@ def test_displacement_point_and_force_point_against_the_closed_form():
     assert at["origin", "com"] == pytest.approx(expected_mm, rel=1e-3)
     assert at["com", "origin"] == pytest.approx(expected_mm, rel=1e-3)
     assert abs(at["origin", "origin"] - expected_mm) > 1.0  # the off-centre force turns the object
+
+
+def test_copy_plays_the_nearest_training_objects_grasps_unchanged(known_good, tmp_path):
+    from harness.grasp.copy import copy_grasps, descriptor
+
+    # A mesh of box_00 turned 90 degrees about z: the same extents, so box_00 is its neighbour.
+    part = builtin_objects()["box_00"].parts[0]
+    mesh = part.trimesh().apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [0, 0, 1]))
+    mesh.export(tmp_path / "turned_box.stl")
+    assert np.allclose(descriptor(builtin_objects()["box_00"]), descriptor(resolve_object(str(tmp_path / "turned_box.stl"))),
+                       atol=2e-3)
+    rep = copy_grasps(known_good, [str(tmp_path / "turned_box.stl"), "union_03"], 5, tmp_path / "copy.npz")
+    assert rep["neighbours"] == {str(tmp_path / "turned_box.stl"): "box_00", "union_03": "union_03"}
+    gf, train = load_grasp_file(tmp_path / "copy.npz"), load_grasp_file(known_good)
+    pool = {o: [tuple(q) for q, oo in zip(train.qpos, train.objects) if oo == o] for o in ("box_00", "union_03")}
+    assert len(gf.qpos) == 10 and all(tuple(q) in pool["box_00"] for q in gf.qpos[:5])  # unchanged vectors
+    s = evaluate_file(tmp_path / "copy.npz", tmp_path / "ev", STRICT, progress=False)
+    assert s["n_grasps"] == 10 and s["n_invalid"] == 0
+    # a union copied onto itself is the engine's own grasps: they all hold
+    assert s["per_object"]["union_03"]["success_rate"] == 1.0

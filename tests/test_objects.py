@@ -9,16 +9,19 @@ from harness.results import ResumeMismatch
 from harness.sim.objects import builtin_objects, builtin_split, cache_dir, load_mesh_object
 
 
-def test_builtin_set_is_seeded_and_split_48_10():
+def test_builtin_set_is_seeded_and_split_48_10_with_24_novel():
     objs, split = builtin_objects(), builtin_split()
-    assert len(objs) == 58 and len(split["train"]) == 48 and len(split["test"]) == 10
+    assert len(objs) == 82 and len(split["train"]) == 48 and len(split["test"]) == 10 and len(split["novel"]) == 24
     assert not set(split["train"]) & set(split["test"])
-    fams = {n.rsplit("_", 1)[0] for n in objs}
-    assert {"box", "sphere", "cylinder", "capsule", "convex", "union"} == fams
+    assert set(split["all"]) == set(split["train"]) | set(split["test"])
+    family = lambda names: {n.rsplit("_", 1)[0] for n in names}  # noqa: E731
+    assert family(split["all"]) == {"box", "sphere", "cylinder", "capsule", "convex", "union"}
+    assert not family(split["novel"]) & family(split["all"])  # no novel family is trained on
+    assert len(family(split["novel"])) == 6
 
 
 def test_point_cloud_lies_on_the_surface_with_normals():
-    for name in ("box_00", "union_03", "convex_02", "sphere_01"):
+    for name in ("box_00", "union_03", "convex_02", "sphere_01", "bottle_00", "bowl_01", "ringmug_02"):
         obj = builtin_objects()[name]
         pts, nrm = obj.point_cloud(2048, seed=0)
         assert pts.shape == nrm.shape == (2048, 3)

@@ -6,6 +6,7 @@ the smallest such k), and P the grasps whose penetration is at most ``max_penetr
 
 success_rate                 |S| / |N| (invalid and unstable rows count as failures)
 success_rate_pen_ok          |S and P| / |N|: success with penetration at most the cap
+success_rate_pen_3mm         the same at 3 mm, the data engine's bar for the grasps it keeps
 success_rate_within_sigma    k in {1, 2, 3}: |S and W_k| / |W_k|, the success rate among the
                              grasps within k sigma (None where W_k is empty); "all": |S|/|N|.
                              SceneDiffuser's Table 3 fits this reading: its sigma columns
@@ -34,6 +35,7 @@ import numpy as np
 from harness.results import mean_or_none
 
 SIGMA_LEVELS = (1, 2, 3)
+ENGINE_PENETRATION_MM = 3.0  # the data engine's own bar for the grasps it keeps
 
 
 def _diversity(rows: list[dict]) -> float | None:
@@ -90,6 +92,7 @@ def summarize(rows: list[dict], has_stats: bool, max_penetration_mm: float) -> d
         "success_rate": rate(len(succ)),
         "success_rate_pen_ok": rate(sum(_pen_ok(r, max_penetration_mm) for r in rows)),
         "penetration_cap_mm": max_penetration_mm,
+        "success_rate_pen_3mm": rate(sum(_pen_ok(r, ENGINE_PENETRATION_MM) for r in rows)),
         "success_rate_within_sigma": within,
         "share_within_sigma": share,
         "share_success_within_sigma": share_succ,

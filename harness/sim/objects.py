@@ -213,15 +213,106 @@ def _union(kind: int, rng: np.random.Generator) -> tuple[Part, ...]:
     return (Part("capsule", (r, L)), Part("box", (hx, hy, hz), (0, 0, L + hz)))
 
 
+# ---------------------------------------------------------------- the novel split
+
+NOVEL_SEED = 7
+NOVEL_FAMILIES = ("bottle", "bowl", "superquadric", "bentcapsule", "ringmug", "tool")
+
+
+def _frustums(profile: list[tuple[float, float]], sections: int = 24) -> tuple[Part, ...]:
+    """A surface of revolution about z, as one convex frustum per segment of the (z, r) profile."""
+    a = np.linspace(0, 2 * np.pi, sections, endpoint=False)
+    ring = np.stack([np.cos(a), np.sin(a), np.zeros_like(a)], 1)
+    parts = []
+    for (z0, r0), (z1, r1) in zip(profile[:-1], profile[1:]):
+        v = np.concatenate([ring * r0 + [0, 0, z0], ring * r1 + [0, 0, z1]])
+        parts.append(Part("mesh", vertices=np.round(v, 6)))
+    return tuple(parts)
+
+
+def _novel_specs() -> list[tuple[str, tuple[Part, ...]]]:
+    """24 objects of six families that never appear in train or test: surfaces of revolution
+    (bottles), bowls, superquadrics, bent capsules, mugs with round handles, and tools with
+    heads of other shapes; 4 each, from their own seed."""
+    rng = np.random.default_rng(NOVEL_SEED)
+    u = lambda a, b: float(rng.uniform(a, b))  # noqa: E731
+    out: list[tuple[str, tuple[Part, ...]]] = []
+    for i in range(4):  # bottle: a body, a shoulder, a neck
+        r, h, rn, hn = u(0.022, 0.032), u(0.05, 0.07), u(0.009, 0.013), u(0.02, 0.03)
+        z0 = -(h + hn) / 2
+        prof = [(z0, r * 0.9), (z0 + 0.004, r), (z0 + h * 0.75, r), (z0 + h, rn * 1.2), (z0 + h + hn, rn)]
+        out.append((f"bottle_{i:02d}", _frustums(prof)))
+    for i in range(4):  # bowl: a base disk and a flared wall of tilted staves
+        rb, rt, h, t, n = u(0.025, 0.032), u(0.038, 0.048), u(0.025, 0.035), 0.004, 10
+        parts = [Part("cylinder", (rb, t / 2), (0, 0, -h / 2 + t / 2))]
+        tilt = np.arctan2(rt - rb, h)
+        for k in range(n):
+            yaw = 2 * np.pi * k / n
+            rm = (rb + rt) / 2
+            c = (rm * np.cos(yaw), rm * np.sin(yaw), 0.0)
+            q = _quat_mul(_yaw(yaw), (float(np.cos(tilt / 2)), 0.0, float(np.sin(tilt / 2)), 0.0))  # top outward
+            half_w = np.pi * rm / n * 1.05
+            parts.append(Part("box", (t / 2, half_w, h / 2 / np.cos(tilt)), c, q))
+        out.append((f"bowl_{i:02d}", tuple(parts)))
+    for i in range(4):  # superquadric (convex: both exponents <= 1)
+        a = np.array([u(0.02, 0.04), u(0.02, 0.04), u(0.02, 0.045)])
+        e1, e2 = u(0.3, 1.0), u(0.3, 1.0)
+        eta, om = np.meshgrid(np.linspace(-np.pi / 2, np.pi / 2, 13), np.linspace(-np.pi, np.pi, 24, endpoint=False))
+        f = lambda x, e: np.sign(x) * np.abs(x) ** e  # noqa: E731
+        v = np.stack([a[0] * f(np.cos(eta), e1) * f(np.cos(om), e2), a[1] * f(np.cos(eta), e1) * f(np.sin(om), e2),
+                      a[2] * f(np.sin(eta), e1)], -1).reshape(-1, 3)
+        out.append((f"superquadric_{i:02d}", (Part("mesh", vertices=np.round(np.unique(np.round(v, 6), axis=0), 6)),)))
+    for i in range(4):  # bent capsule: capsules along an arc
+        r, R, span, n = u(0.011, 0.016), u(0.04, 0.07), u(1.2, 2.2), 4
+        parts = []
+        for k in range(n):
+            th = -span / 2 + span * (k + 0.5) / n
+            seg = span / n * R / 2
+            phi = th + np.pi / 2  # the capsule's axis along the arc's tangent
+            parts.append(Part("capsule", (r, seg), (R * np.sin(th), 0.0, R * np.cos(th) - R),
+                              (float(np.cos(phi / 2)), 0.0, float(np.sin(phi / 2)), 0.0)))
+        out.append((f"bentcapsule_{i:02d}", tuple(parts)))
+    for i in range(4):  # mug with a round handle of capsules
+        r, h = u(0.025, 0.034), u(0.03, 0.045)
+        rh, th = u(0.014, 0.02), 0.005
+        parts = [Part("cylinder", (r, h))]
+        for k in range(5):  # the outer half of a circle of radius rh, centred just outside the wall
+            a0 = -np.pi / 2 + np.pi * (k + 0.5) / 5
+            parts.append(Part("capsule", (th, np.pi * rh / 10 * 1.1), (r + 0.6 * rh + rh * np.cos(a0), 0.0, rh * np.sin(a0)),
+                              (float(np.cos(-a0 / 2)), 0.0, float(np.sin(-a0 / 2)), 0.0)))
+        out.append((f"ringmug_{i:02d}", tuple(parts)))
+    for i in range(4):  # tool: a handle and a mallet, axe or spatula head
+        r, L = u(0.009, 0.013), u(0.04, 0.055)
+        handle = Part("capsule", (r, L))
+        kind = i % 3
+        if kind == 0:
+            head = Part("cylinder", (u(0.016, 0.022), u(0.03, 0.04)), (0, 0, L + 0.02), (float(np.cos(np.pi / 4)), float(np.sin(np.pi / 4)), 0.0, 0.0))
+        elif kind == 1:
+            head = Part("box", (u(0.035, 0.045), u(0.004, 0.006), u(0.015, 0.022)), (u(0.01, 0.02), 0, L + 0.015))
+        else:
+            head = Part("box", (u(0.02, 0.028), u(0.003, 0.004), u(0.025, 0.035)), (0, 0, L + 0.03))
+        out.append((f"tool_{i:02d}", (handle, head)))
+    return out
+
+
+def _quat_mul(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, float, float, float]:
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return (w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2)
+
+
 @lru_cache(maxsize=1)
 def builtin_objects() -> dict[str, ObjectAsset]:
-    return {name: ObjectAsset(name, parts) for name, parts in _builtin_specs()}
+    """The 58 train/test objects, then the 24 of the novel split."""
+    return {name: ObjectAsset(name, parts) for name, parts in _builtin_specs() + _novel_specs()}
 
 
 @lru_cache(maxsize=1)
 def builtin_split() -> dict[str, tuple[str, ...]]:
-    """The fixed 48/10 split: a seeded draw of 10 test objects, stratified by family."""
-    names = list(builtin_objects())
+    """The fixed 48/10 split, a seeded draw of 10 test objects stratified by family, with
+    ``all`` their union; and ``novel``, 24 objects of families never in train or test."""
+    names = [n for n, _ in _builtin_specs()]
     rng = np.random.default_rng(SEED + 1)
     families: dict[str, list[str]] = {}
     for n in names:
@@ -230,7 +321,8 @@ def builtin_split() -> dict[str, tuple[str, ...]]:
     test = sorted(str(x) for f, q in quota.items() for x in rng.choice(families[f], q, replace=False))
     train = [n for n in names if n not in test]
     assert len(train) == N_TRAIN and len(test) == N_TEST
-    return {"train": tuple(train), "test": tuple(test), "all": tuple(names)}
+    return {"train": tuple(train), "test": tuple(test), "all": tuple(names),
+            "novel": tuple(n for n, _ in _novel_specs())}
 
 
 def object_names(split: str) -> tuple[str, ...]:
