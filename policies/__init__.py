@@ -1,4 +1,7 @@
-"""Generators and baselines as TensorDict modules (SceneDiffuser DDPM, cVAE, BC, L2).
+"""Generators and baselines as TensorDict modules (SceneDiffuser DDPM, cVAE, copy).
 
-They depend only on ``harness``'s public contract (``harness.contract``).
+They depend only on ``harness``'s public API: the contracts of ``harness.contract`` (grasp
+files, TensorDict keys) and the hand descriptions of ``harness.handmodel`` (joint order,
+limits, MJCF, collision geometry). Built so far: ``policies.kinematics``, a differentiable
+forward kinematics of either hand in torch, checked against ``mj_kinematics``.
 """
