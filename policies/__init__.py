@@ -3,5 +3,7 @@
 They depend only on ``harness``'s public API: the contracts of ``harness.contract`` (grasp
 files, TensorDict keys) and the hand descriptions of ``harness.handmodel`` (joint order,
 limits, MJCF, collision geometry). Built so far: ``policies.kinematics``, a differentiable
-forward kinematics of either hand in torch, checked against ``mj_kinematics``.
+forward kinematics of either hand in torch, checked against ``mj_kinematics``; and
+``policies.diffusion``, the DDPM process (linear and cosine schedules, posterior, DDPM and
+DDIM samplers with a guidance hook), checked against closed forms and an oracle.
 """
