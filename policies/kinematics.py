@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from harness.handmodel import HandDescription
+from harness.api import HandDescription
 
 _HINGE, _SLIDE = 3, 2  # mjtJoint values
 

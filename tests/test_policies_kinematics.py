@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from harness.handmodel import hand_description
+from harness.api import hand_description
 from harness.sim.transforms import make_T, matrix_to_quat, rot6d_to_matrix
 from policies.kinematics import HandKinematics
 

@@ -1,0 +1,48 @@
+"""Checkpoints of the generators: one file, loadable with ``torch.load(weights_only=True)``.
+
+A checkpoint is a dict of tensors and plain Python values: ``kind`` (which model),
+``version``, ``hand``, ``config``, the normalisation ``mean``/``std`` and joint ``limits``,
+the ``model`` state, and for resuming the ``optimizer`` state, the generator state and the
+``step``, with the training ``command``, the data file's SHA-256 and the losses so far.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import torch
+
+VERSION = 1
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be used (the CLI exits 2 with its one-line message)."""
+
+
+def save(path: str | Path, payload: dict) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save({"version": VERSION, **payload}, tmp)
+    os.replace(tmp, path)
+
+
+def load(path: str | Path, kind: str, hand: str | None = None) -> dict:
+    """The checkpoint at ``path``, checked to be a ``kind`` model (for ``hand``, if given)."""
+    try:
+        ck = torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise CheckpointError(f"checkpoint {str(path)!r} does not exist") from None
+    except Exception as e:  # noqa: BLE001 - a truncated or foreign file fails in many ways
+        raise CheckpointError(f"checkpoint {str(path)!r} cannot be read: {type(e).__name__}: "
+                              f"{' '.join(str(e).split())[:200]}") from None
+    if not isinstance(ck, dict) or "kind" not in ck:
+        raise CheckpointError(f"checkpoint {str(path)!r} is not a harness generator checkpoint")
+    if ck["kind"] != kind:
+        raise CheckpointError(f"checkpoint {str(path)!r} holds a {ck['kind']!r} model, not {kind!r}")
+    if ck.get("version") != VERSION:
+        raise CheckpointError(f"checkpoint {str(path)!r} has version {ck.get('version')}, expected {VERSION}")
+    if hand is not None and ck.get("hand") != hand:
+        raise CheckpointError(f"checkpoint {str(path)!r} is for hand {ck.get('hand')!r}, not {hand!r}")
+    return ck

@@ -1,0 +1,94 @@
+"""The SceneDiffuser grasp model: an object encoder, a pose denoiser and a DDPM schedule.
+
+A grasp vector g (33-D for the Shadow Hand: translation, rot6d, 24 joints, in the object
+frame) is normalised per dimension with the training set's mean and standard deviation,
+x = (g - mu) / sigma, and the model learns eps-prediction on x given the object's tokens.
+
+Sampling maps x back through g = mu + sigma x, then, as the documented output map:
+    rot6d   orthonormalised (Gram-Schmidt of its two columns), as the grasp contract requires;
+    joints  clamped to the hand's joint limits.
+Nothing else is changed; a sample can still penetrate or miss the object.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from policies.diffusion import Guidance, eps_loss, make_schedule, sample_ddim, sample_ddpm
+from policies.kinematics import rot6d_to_matrix
+from policies.networks import ObjectEncoder, PoseDenoiser
+
+
+@dataclass(frozen=True)
+class DiffusionConfig:
+    width: int = 128
+    tokens: int = 32
+    layers: int = 3
+    heads: int = 4
+    mode: str = "cross"  # cross-attention to the object tokens, or "concat" (the appendix's variant)
+    schedule: str = "cosine"
+    T: int = 100
+    n_points: int = 1024  # object surface points (with normals) the encoder reads
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class GraspDiffusion(nn.Module):
+    def __init__(self, config: DiffusionConfig, hand: str, mean: np.ndarray, std: np.ndarray,
+                 limits: np.ndarray):
+        super().__init__()
+        self.config, self.hand = config, hand
+        dim = len(mean)
+        self.encoder = ObjectEncoder(config.width, config.tokens)
+        self.denoiser = PoseDenoiser(dim, config.width, config.layers, config.heads, config.mode)
+        self.schedule = make_schedule(config.schedule, config.T)
+        self.register_buffer("mean", torch.as_tensor(mean, dtype=torch.float32))
+        self.register_buffer("std", torch.as_tensor(std, dtype=torch.float32).clamp_min(1e-6))
+        self.register_buffer("limits", torch.as_tensor(limits, dtype=torch.float32))
+
+    @property
+    def dim(self) -> int:
+        return int(self.mean.shape[0])
+
+    def normalise(self, g: torch.Tensor) -> torch.Tensor:
+        return (g - self.mean) / self.std
+
+    def denormalise(self, x: torch.Tensor) -> torch.Tensor:
+        return x * self.std + self.mean
+
+    def tokens(self, clouds: torch.Tensor) -> torch.Tensor:
+        """Object tokens (K, M, W) of K distinct clouds (K, N, 6)."""
+        return self.encoder(clouds, [self.encoder.group(c) for c in clouds])
+
+    def eps(self, x: torch.Tensor, t: torch.Tensor, context: torch.Tensor) -> torch.Tensor:
+        return self.denoiser(x, t, context)
+
+    def loss(self, grasps: torch.Tensor, object_index: torch.Tensor, clouds: torch.Tensor,
+             generator: torch.Generator) -> torch.Tensor:
+        """eps-prediction loss on a batch: grasps (B, D), each sample's row in ``clouds`` (K, N, 6),
+        the distinct objects of the batch, each encoded once."""
+        context = self.tokens(clouds)[object_index]
+        return eps_loss(lambda x, t: self.eps(x, t, context), self.schedule, self.normalise(grasps), generator)
+
+    def output_map(self, g: torch.Tensor) -> torch.Tensor:
+        """The documented map from a denormalised sample to a grasp vector (see module doc)."""
+        R = rot6d_to_matrix(g[:, 3:9])
+        joints = torch.minimum(torch.maximum(g[:, 9:], self.limits[:, 0]), self.limits[:, 1])
+        return torch.cat([g[:, :3], R[..., 0], R[..., 1], joints], 1)
+
+    @torch.no_grad()
+    def sample(self, cloud: torch.Tensor, n: int, generator: torch.Generator, ddim_steps: int | None = None,
+               guidance: Guidance | None = None) -> torch.Tensor:
+        """``n`` grasp vectors (n, D) for one object cloud (N, 6)."""
+        context = self.tokens(cloud[None].float()).expand(n, -1, -1)
+        model = lambda x, t: self.eps(x, t, context)  # noqa: E731
+        if ddim_steps:
+            x = sample_ddim(model, self.schedule, (n, self.dim), generator, ddim_steps, guidance)
+        else:
+            x = sample_ddpm(model, self.schedule, (n, self.dim), generator, guidance)
+        return self.output_map(self.denormalise(x))

@@ -1,0 +1,127 @@
+"""Training the grasp diffusion model: seeded, resumable, with a progress bar and a loss log.
+
+    python -m policies.train --data data/shadow_train.npz --out checkpoints/grasp_diffusion.pt \
+        [--minutes 30] [--steps N] [--batch 128] [--lr 2e-4] [--schedule cosine] [--seed 0]
+
+Adam on the eps-prediction loss, batches of data-engine grasps with each distinct object
+encoded once per batch. The checkpoint (``policies.checkpoint``) is written every
+``--save-every`` steps and at the end; running the same command again resumes from it (the
+same data and configuration, or it refuses). Losses go to ``OUT.log.csv``: step, loss,
+seconds. Training stops at ``--steps`` or after ``--minutes`` of wall clock, whichever
+comes first.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+import time
+from dataclasses import fields
+from pathlib import Path
+
+import torch
+from tqdm import tqdm
+
+from harness.api import hand_description
+from policies import checkpoint
+from policies.data import GraspData
+from policies.grasp_diffusion import DiffusionConfig, GraspDiffusion
+
+KIND = "grasp-diffusion"
+
+
+def build(ck: dict) -> GraspDiffusion:
+    """The model of a checkpoint, its weights loaded."""
+    model = GraspDiffusion(DiffusionConfig(**ck["config"]), ck["hand"], ck["mean"].numpy(), ck["std"].numpy(),
+                           ck["limits"].numpy())
+    model.load_state_dict(ck["model"])
+    return model.eval()
+
+
+def train(data_path: str | Path, out: str | Path, config: DiffusionConfig = DiffusionConfig(), steps: int = 10**9,
+          minutes: float = 30.0, batch: int = 128, lr: float = 2e-4, seed: int = 0, save_every: int = 500,
+          progress: bool = True, command: str = "") -> dict:
+    torch.manual_seed(seed)
+    out = Path(out)
+    data = GraspData.load(data_path, config.n_points)
+    hand = hand_description(data.hand)
+    mean, std = data.grasps.mean(0), data.grasps.std(0)
+    model = GraspDiffusion(config, data.hand, mean.numpy(), std.numpy(), hand.joint_limits)
+    opt = torch.optim.Adam(model.parameters(), lr=lr)
+    gen = torch.Generator().manual_seed(seed)
+    step, losses = 0, []
+    if out.exists():
+        ck = checkpoint.load(out, KIND, data.hand)
+        if ck["data_sha256"] != data.sha256 or ck["config"] != config.to_dict():
+            raise checkpoint.CheckpointError(f"{out} was trained on other data or another configuration; "
+                                             "use another --out")
+        model.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["optimizer"])
+        gen.set_state(ck["generator"])
+        step, losses = int(ck["step"]), list(ck["losses"])
+    log = out.with_name(out.stem + ".log.csv")
+
+    def save() -> None:
+        checkpoint.save(out, {"kind": KIND, "hand": data.hand, "config": config.to_dict(), "mean": mean, "std": std,
+                              "limits": torch.as_tensor(hand.joint_limits, dtype=torch.float32),
+                              "model": model.state_dict(), "optimizer": opt.state_dict(), "generator": gen.get_state(),
+                              "step": step, "losses": losses, "data_sha256": data.sha256, "command": command,
+                              "n_train": len(data.grasps), "objects": data.objects})
+
+    t0 = time.perf_counter()
+    new_log = not log.exists() or step == 0
+    with open(log, "w" if new_log else "a", newline="") as f, \
+            tqdm(total=steps if steps < 10**9 else None, initial=step, desc="train grasp-diffusion",
+                 disable=not progress, file=sys.stderr) as bar:
+        w = csv.writer(f)
+        if new_log:
+            w.writerow(["step", "loss", "seconds"])
+        model.train()
+        while step < steps and time.perf_counter() - t0 < minutes * 60:
+            g, idx, clouds = data.batch(batch, gen)
+            loss = model.loss(g, idx, clouds, gen)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            step += 1
+            value = loss.item()
+            losses.append(value)
+            w.writerow([step, f"{value:.6f}", f"{time.perf_counter() - t0:.1f}"])
+            bar.update(1)
+            bar.set_postfix(loss=f"{value:.4f}")
+            if step % save_every == 0:
+                f.flush()
+                save()
+    save()
+    return {"out": str(out), "steps": step, "last_loss": losses[-1] if losses else None,
+            "seconds_this_run": round(time.perf_counter() - t0, 1), "log": str(log)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", required=True, help="a data-engine grasp file")
+    ap.add_argument("--out", required=True, help="checkpoint path (reruns resume)")
+    ap.add_argument("--steps", type=int, default=10**9)
+    ap.add_argument("--minutes", type=float, default=30.0)
+    ap.add_argument("--batch", type=int, default=128)
+    ap.add_argument("--lr", type=float, default=2e-4)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--save-every", type=int, default=500)
+    ap.add_argument("--quiet", action="store_true")
+    for f in fields(DiffusionConfig):
+        ap.add_argument(f"--{f.name.replace('_', '-')}", type=type(f.default), default=f.default)
+    args = ap.parse_args(argv)
+    config = DiffusionConfig(**{f.name: getattr(args, f.name) for f in fields(DiffusionConfig)})
+    try:
+        report = train(args.data, args.out, config, args.steps, args.minutes, args.batch, args.lr, args.seed,
+                       args.save_every, not args.quiet, command=" ".join(["python -m policies.train", *sys.argv[1:]]))
+    except (checkpoint.CheckpointError, ValueError) as e:
+        print(f"policies.train: error: {' '.join(str(e).split())}", file=sys.stderr)
+        return 2
+    print(report)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

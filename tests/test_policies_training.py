@@ -1,0 +1,85 @@
+"""A tiny grasp diffusion model trains, overfits one object, saves, resumes and reloads."""
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import write_grasps
+from harness.api import load_grasp_file
+from policies import checkpoint
+from policies.data import object_cloud
+from policies.grasp_diffusion import DiffusionConfig
+from policies.train import KIND, build, train
+
+TINY = DiffusionConfig(width=32, tokens=8, layers=1, heads=2, T=20, n_points=256)
+
+
+@pytest.fixture(scope="module")
+def one_object(known_good, tmp_path_factory):
+    gf = load_grasp_file(known_good)
+    rows = [q for q, o in zip(gf.qpos, gf.objects) if o == "box_00"]
+    return write_grasps(tmp_path_factory.mktemp("one") / "box.npz", rows, ["box_00"] * len(rows), "shadow")
+
+
+def _nearest(samples, train, std):
+    d = ((samples[:, None, :] - train[None]) / std).norm(dim=-1)
+    return d.min(1).values
+
+
+def test_a_tiny_model_overfits_one_objects_grasps(one_object, tmp_path):
+    rep = train(one_object, tmp_path / "m.pt", TINY, steps=400, minutes=2, batch=32, lr=3e-3, progress=False)
+    assert rep["steps"] == 400
+    ck = checkpoint.load(tmp_path / "m.pt", KIND, "shadow")
+    model = build(ck)
+    losses = ck["losses"]
+    assert np.mean(losses[-50:]) < 0.5 * np.mean(losses[:50])
+    train_g = torch.as_tensor(np.asarray(load_grasp_file(one_object).qpos), dtype=torch.float32)
+    cloud = object_cloud("box_00", TINY.n_points)
+    samples = model.sample(cloud, 16, torch.Generator().manual_seed(0))
+    assert samples.shape == (16, 33)
+    near = _nearest(samples, train_g, model.std)
+    untrained = build(ck | {"model": type(model)(TINY, "shadow", model.mean.numpy(), model.std.numpy(),
+                                                  model.limits.numpy()).state_dict()})
+    far = _nearest(untrained.sample(cloud, 16, torch.Generator().manual_seed(0)), train_g, model.std)
+    assert near.median() < 0.5 * far.median()  # samples land near the grasps it was trained on
+    again = build(checkpoint.load(tmp_path / "m.pt", KIND)).sample(cloud, 16, torch.Generator().manual_seed(0))
+    assert torch.equal(samples, again)  # the same seed gives the same samples after a reload
+    R = torch.stack([samples[:, 3:6], samples[:, 6:9]], -1)
+    assert torch.allclose(R.transpose(1, 2) @ R, torch.eye(2).expand(16, 2, 2), atol=1e-5)  # rot6d orthonormal
+    lim = model.limits
+    assert ((samples[:, 9:] >= lim[:, 0] - 1e-6) & (samples[:, 9:] <= lim[:, 1] + 1e-6)).all()
+
+
+def test_a_killed_run_resumes_to_the_same_weights(one_object, tmp_path):
+    train(one_object, tmp_path / "full.pt", TINY, steps=60, batch=8, progress=False)
+    train(one_object, tmp_path / "cut.pt", TINY, steps=25, batch=8, save_every=10, progress=False)
+    train(one_object, tmp_path / "cut.pt", TINY, steps=60, batch=8, progress=False)  # resumes at 25
+    a, b = checkpoint.load(tmp_path / "full.pt", KIND), checkpoint.load(tmp_path / "cut.pt", KIND)
+    assert b["step"] == 60 and a["losses"] == b["losses"]
+    assert all(torch.equal(a["model"][k], b["model"][k]) for k in a["model"])
+    assert len((tmp_path / "cut.log.csv").read_text().splitlines()) == 61
+
+
+def test_bad_checkpoints_fail_in_one_line(one_object, tmp_path):
+    train(one_object, tmp_path / "m.pt", TINY, steps=2, batch=4, progress=False)
+    with pytest.raises(checkpoint.CheckpointError, match="for hand 'shadow', not 'panda-gripper'"):
+        checkpoint.load(tmp_path / "m.pt", KIND, "panda-gripper")
+    with pytest.raises(checkpoint.CheckpointError, match="holds a 'grasp-diffusion' model, not 'grasp-cvae'"):
+        checkpoint.load(tmp_path / "m.pt", "grasp-cvae")
+    raw = (tmp_path / "m.pt").read_bytes()
+    (tmp_path / "bad.pt").write_bytes(raw[: len(raw) // 2])
+    with pytest.raises(checkpoint.CheckpointError, match="cannot be read") as e:
+        checkpoint.load(tmp_path / "bad.pt", KIND)
+    assert "\n" not in str(e.value)
+    with pytest.raises(checkpoint.CheckpointError, match="other data or another configuration"):
+        train(one_object, tmp_path / "m.pt", DiffusionConfig(width=16, tokens=8, layers=1, heads=2, T=20,
+                                                              n_points=256), steps=4, progress=False)
+
+
+def test_policies_use_only_the_public_api():
+    from pathlib import Path
+
+    for f in (Path(__file__).parents[1] / "policies").glob("*.py"):
+        for line in f.read_text().splitlines():
+            if line.startswith(("from harness", "import harness")):
+                assert line.startswith("from harness.api import"), (f.name, line)
