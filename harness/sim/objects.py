@@ -58,6 +58,13 @@ class Part:
         normals, offsets = _hull_planes(self)
         return -np.max(x @ normals.T - offsets, axis=1)
 
+    def halfspaces(self) -> tuple[np.ndarray, np.ndarray]:
+        """A hull part's outward unit normals n_i (F, 3) and offsets d_i (F,), in the part
+        frame: inside = {x : n_i . x <= d_i}."""
+        if self.kind != "mesh":
+            raise ValueError(f"a {self.kind} part is not a hull")
+        return _hull_planes(self)
+
     def trimesh(self) -> trimesh.Trimesh:
         s = self.size
         if self.kind == "sphere":
