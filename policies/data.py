@@ -44,8 +44,24 @@ class GraspData:
                    objects=objects, clouds=torch.stack([object_cloud(o, n_points, scales[o]) for o in objects]),
                    hand=gf.hand or "shadow", sha256=hashlib.sha256(Path(path).read_bytes()).hexdigest())
 
-    def batch(self, size: int, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Grasps (B, D), each one's row in the returned clouds (B,), and those clouds (K', P, 6)."""
-        rows = torch.randint(0, len(self.grasps), (size,), generator=generator)
-        used, inverse = torch.unique(self.object_index[rows], return_inverse=True)
-        return self.grasps[rows], inverse, self.clouds[used]
+    def batch(self, size: int, generator: torch.Generator, objects_per_batch: int = 8) -> tuple:
+        """``objects_per_batch`` objects drawn uniformly, ``size // objects_per_batch`` of each one's
+        grasps: grasps (B, D), each one's row in the returned clouds (B,), those clouds
+        (K', P, 6) and their indices into ``objects`` (K',). Few objects per batch keep the
+        encoder's share of a step small."""
+        k = min(objects_per_batch, len(self.objects))
+        chosen = torch.randperm(len(self.objects), generator=generator)[:k]
+        per = max(1, size // k)
+        rows = []
+        for o in chosen.tolist():
+            pool = self.rows_of[o]
+            rows.append(pool[torch.randint(0, len(pool), (per,), generator=generator)])
+        rows = torch.cat(rows)
+        inverse = torch.arange(k).repeat_interleave(per)
+        return self.grasps[rows], inverse, self.clouds[chosen], chosen
+
+    @property
+    def rows_of(self) -> list[torch.Tensor]:
+        if not hasattr(self, "_rows_of"):
+            self._rows_of = [torch.nonzero(self.object_index == k).flatten() for k in range(len(self.objects))]
+        return self._rows_of

@@ -61,18 +61,19 @@ class GraspDiffusion(nn.Module):
     def denormalise(self, x: torch.Tensor) -> torch.Tensor:
         return x * self.std + self.mean
 
-    def tokens(self, clouds: torch.Tensor) -> torch.Tensor:
-        """Object tokens (K, M, W) of K distinct clouds (K, N, 6)."""
-        return self.encoder(clouds, [self.encoder.group(c) for c in clouds])
+    def tokens(self, clouds: torch.Tensor, groups: list | None = None) -> torch.Tensor:
+        """Object tokens (K, M, W) of K distinct clouds (K, N, 6); ``groups``, the encoder's
+        ``group`` of each cloud, may be passed in when cached (they depend on the cloud only)."""
+        return self.encoder(clouds, groups if groups is not None else [self.encoder.group(c) for c in clouds])
 
     def eps(self, x: torch.Tensor, t: torch.Tensor, context: torch.Tensor) -> torch.Tensor:
         return self.denoiser(x, t, context)
 
     def loss(self, grasps: torch.Tensor, object_index: torch.Tensor, clouds: torch.Tensor,
-             generator: torch.Generator) -> torch.Tensor:
+             generator: torch.Generator, groups: list | None = None) -> torch.Tensor:
         """eps-prediction loss on a batch: grasps (B, D), each sample's row in ``clouds`` (K, N, 6),
         the distinct objects of the batch, each encoded once."""
-        context = self.tokens(clouds)[object_index]
+        context = self.tokens(clouds, groups)[object_index]
         return eps_loss(lambda x, t: self.eps(x, t, context), self.schedule, self.normalise(grasps), generator)
 
     def output_map(self, g: torch.Tensor) -> torch.Tensor:

@@ -41,13 +41,14 @@ def build(ck: dict) -> GraspDiffusion:
 
 def train(data_path: str | Path, out: str | Path, config: DiffusionConfig = DiffusionConfig(), steps: int = 10**9,
           minutes: float = 30.0, batch: int = 128, lr: float = 2e-4, seed: int = 0, save_every: int = 500,
-          progress: bool = True, command: str = "") -> dict:
+          progress: bool = True, command: str = "", objects_per_batch: int = 8) -> dict:
     torch.manual_seed(seed)
     out = Path(out)
     data = GraspData.load(data_path, config.n_points)
     hand = hand_description(data.hand)
     mean, std = data.grasps.mean(0), data.grasps.std(0)
     model = GraspDiffusion(config, data.hand, mean.numpy(), std.numpy(), hand.joint_limits)
+    groups = [model.encoder.group(c) for c in data.clouds]  # the token centres of each object, once
     opt = torch.optim.Adam(model.parameters(), lr=lr)
     gen = torch.Generator().manual_seed(seed)
     step, losses = 0, []
@@ -79,8 +80,8 @@ def train(data_path: str | Path, out: str | Path, config: DiffusionConfig = Diff
             w.writerow(["step", "loss", "seconds"])
         model.train()
         while step < steps and time.perf_counter() - t0 < minutes * 60:
-            g, idx, clouds = data.batch(batch, gen)
-            loss = model.loss(g, idx, clouds, gen)
+            g, idx, clouds, chosen = data.batch(batch, gen, objects_per_batch)
+            loss = model.loss(g, idx, clouds, gen, [groups[k] for k in chosen.tolist()])
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -105,6 +106,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=10**9)
     ap.add_argument("--minutes", type=float, default=30.0)
     ap.add_argument("--batch", type=int, default=128)
+    ap.add_argument("--objects-per-batch", type=int, default=8)
     ap.add_argument("--lr", type=float, default=2e-4)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--save-every", type=int, default=500)
@@ -115,7 +117,8 @@ def main(argv: list[str] | None = None) -> int:
     config = DiffusionConfig(**{f.name: getattr(args, f.name) for f in fields(DiffusionConfig)})
     try:
         report = train(args.data, args.out, config, args.steps, args.minutes, args.batch, args.lr, args.seed,
-                       args.save_every, not args.quiet, command=" ".join(["python -m policies.train", *sys.argv[1:]]))
+                       args.save_every, not args.quiet, command=" ".join(["python -m policies.train", *sys.argv[1:]]),
+                       objects_per_batch=args.objects_per_batch)
     except (checkpoint.CheckpointError, ValueError) as e:
         print(f"policies.train: error: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
