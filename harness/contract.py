@@ -9,7 +9,8 @@ Grasp file (``.npz``)
     ``object_scale`` optional (N,) or scalar float: scale applied to mesh objects.
 
 TensorDict keys (``harness.envs``; batch dims first; a policy reads these and writes ``action``)
-    GraspEnv          reads  cloud (N, 6) float32 [points | normals], object_id, episode, hand
+    GraspEnv          reads  cloud (N, 6) float32 [points | normals], object_id, episode, hand,
+                             object (the object's name or mesh path)
                       writes action (9 + J,) float64, the grasp vector above
     FrankaClutterEnv  reads  cloud (4096, 3) float32, q (7,), q_goal (7,), goal_pose (7,)
                              [position | quaternion w x y z], history (H, 7), step (1,) int64,
@@ -35,7 +36,7 @@ import numpy as np
 from harness.sim.hands import HandSpec, get_hand
 from harness.sim.transforms import rot6d_error
 
-GRASP_OBS_KEYS = ("cloud", "object_id", "episode", "hand")
+GRASP_OBS_KEYS = ("cloud", "object_id", "episode", "hand", "object")
 ARM_OBS_KEYS = ("cloud", "q", "q_goal", "goal_pose", "history", "step")
 ROT6D_TOL = 1e-3
 LIMIT_TOL = 1e-6

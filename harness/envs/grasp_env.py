@@ -8,6 +8,7 @@ Keys (batch dims B first):
                  object_id (B,) int64       index into ``env.objects``
                  episode (B,) int64         global episode index (k * prod(B) + b)
                  hand                       the hand's name (non-tensor)
+                 object                     the object's name or mesh path (non-tensor)
                  [pixels (B, H, W, 3) uint8 with from_pixels=True]
     action       action (B, 9 + J) float64  the grasp vector of ``harness.contract``
     reward       (B, 1): 1 for success, 0 otherwise; every step ends its episode
@@ -20,7 +21,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import torch
-from tensordict import NonTensorData, TensorDict
+from tensordict import NonTensorData, NonTensorStack, TensorDict
 from torchrl.data import Bounded, Categorical, Composite, NonTensor, Unbounded
 from torchrl.envs import EnvBase
 
@@ -64,6 +65,7 @@ class GraspEnv(EnvBase):
             "object_id": Categorical(len(self.objects), shape=B, dtype=torch.int64),
             "episode": Unbounded(shape=B, dtype=torch.int64),
             "hand": NonTensor(shape=B, example_data=self.hand.name),
+            "object": NonTensor(shape=B, example_data=self.objects[0]),
             "penetration_mm": Unbounded(shape=(*B, 1), dtype=torch.float32),
             "displacement_mm": Unbounded(shape=(*B, len(DIRECTIONS)), dtype=torch.float32),
             "status": Categorical(len(STATUS), shape=B, dtype=torch.int64),
@@ -101,6 +103,7 @@ class GraspEnv(EnvBase):
             "object_id": ids.reshape(B),
             "episode": torch.as_tensor(episodes, dtype=torch.int64).reshape(B),
             "hand": NonTensorData(self.hand.name, batch_size=B),
+            "object": NonTensorStack.from_list(names) if len(B) else NonTensorData(names[0]),
             "penetration_mm": torch.from_numpy(pen).reshape(*B, 1),
             "displacement_mm": torch.from_numpy(disp).reshape(*B, len(DIRECTIONS)),
             "status": torch.from_numpy(status).reshape(B),

@@ -1,0 +1,75 @@
+"""Grasp generators for users: sampling a trained model, with or without guidance.
+
+``DiffusionGenerator(checkpoint, guidance=lambda, ddim_steps=None)`` samples grasps for an
+object (a built-in name or a mesh path). With ``guidance > 0`` each reverse step is pushed
+down the gradient of the penetration cost phi_o (``policies.guidance``), scaled by lambda
+times the step's posterior variance, the gradient clipped per sample (the paper's
+optimisation guidance); ``guidance=0`` samples the model alone.
+
+``GeneratorModule(generator)`` is the same generator as a TensorDict module for
+``GraspEnv``: it reads ``cloud`` and ``object`` (the object's name) and writes ``action``,
+batched; the samples of an object in a batch come from a generator seeded by (seed, the
+first episode of those rows), so the same episodes give the same grasps.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from tensordict.nn import TensorDictModuleBase
+
+from harness.api import hand_description, resolve_object
+from policies import checkpoint
+from policies.data import object_cloud
+from policies.diffusion import Guidance
+from policies.guidance import PenetrationCost
+from policies.kinematics import HandKinematics
+from policies.train import KIND, build
+
+
+class DiffusionGenerator:
+    def __init__(self, ckpt: str, guidance: float = 0.0, ddim_steps: int | None = None, clip: float | None = 1.0,
+                 window: tuple[int, int] = (0, 10**9), hand: str | None = None):
+        ck = checkpoint.load(ckpt, KIND, hand)
+        self.model, self.hand = build(ck), ck["hand"]
+        self.guidance, self.ddim_steps, self.clip, self.window = guidance, ddim_steps, clip, window
+        self.fk = HandKinematics(hand_description(self.hand)) if guidance > 0 else None
+        self.source = {"checkpoint": str(ckpt), "guidance": guidance, "ddim_steps": ddim_steps}
+
+    def _guidance(self, obj) -> Guidance | None:
+        if self.guidance <= 0:
+            return None
+        cost = PenetrationCost(obj, self.fk)
+        m = self.model
+
+        def phi(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+            return cost(m.output_map(m.denormalise(x)).double()).to(x.dtype)
+
+        return Guidance(phi, self.guidance, self.window, self.clip)
+
+    def generate(self, obj_ref: str, n: int, seed: int = 0, scale: float = 1.0) -> np.ndarray:
+        """``n`` grasp vectors (n, D) for the object, in its frame."""
+        obj = resolve_object(obj_ref, scale)
+        cloud = object_cloud(obj_ref, self.model.config.n_points, scale)
+        g = torch.Generator().manual_seed(int(seed))
+        out = self.model.sample(cloud, n, g, self.ddim_steps, self._guidance(obj))
+        return out.double().numpy()
+
+
+class GeneratorModule(TensorDictModuleBase):
+    def __init__(self, generator, seed: int = 0):
+        super().__init__()
+        self.generator, self.seed = generator, seed
+        self.in_keys, self.out_keys = ["object", "episode"], ["action"]
+
+    def forward(self, td):
+        names = td.get("object").tolist() if hasattr(td.get("object"), "tolist") else list(td.get("object"))
+        if isinstance(names, str):
+            names = [names]
+        episodes = td["episode"].reshape(-1).tolist()
+        out = np.zeros((len(names), hand_description(self.generator.hand).dim))
+        for name in dict.fromkeys(names):
+            rows = [i for i, n in enumerate(names) if n == name]
+            out[rows] = self.generator.generate(name, len(rows), seed=self.seed * 1_000_003 + min(episodes[i] for i in rows))
+        td["action"] = torch.as_tensor(out).reshape(*td.batch_size, -1)
+        return td
