@@ -61,6 +61,10 @@ class GraspDiffusion(nn.Module):
     def denormalise(self, x: torch.Tensor) -> torch.Tensor:
         return x * self.std + self.mean
 
+    def group(self, cloud: torch.Tensor):
+        """The encoder's token centres and point membership of one cloud (cacheable)."""
+        return self.encoder.group(cloud)
+
     def tokens(self, clouds: torch.Tensor, groups: list | None = None) -> torch.Tensor:
         """Object tokens (K, M, W) of K distinct clouds (K, N, 6); ``groups``, the encoder's
         ``group`` of each cloud, may be passed in when cached (they depend on the cloud only)."""

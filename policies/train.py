@@ -1,10 +1,11 @@
-"""Training the grasp diffusion model: seeded, resumable, with a progress bar and a loss log.
+"""Training the grasp generators: seeded, resumable, with a progress bar and a loss log.
 
-    python -m policies.train --data data/shadow_train.npz --out checkpoints/grasp_diffusion.pt \
+    python -m policies.train --kind grasp-diffusion --data data/shadow_train.npz --out CKPT \
         [--minutes 30] [--steps N] [--batch 128] [--lr 2e-4] [--schedule cosine] [--seed 0]
+    python -m policies.train --kind grasp-cvae --data data/shadow_train.npz --out CKPT [--beta 0.01]
 
-Adam on the eps-prediction loss, batches of data-engine grasps with each distinct object
-encoded once per batch. The checkpoint (``policies.checkpoint``) is written every
+Adam on the model's loss (eps-prediction for the diffusion model, the ELBO for the cVAE),
+batches of data-engine grasps, a few objects per batch, each encoded once. The checkpoint (``policies.checkpoint``) is written every
 ``--save-every`` steps and at the end; running the same command again resumes from it (the
 same data and configuration, or it refuses). Losses go to ``OUT.log.csv``: step, loss,
 seconds. Training stops at ``--steps`` or after ``--minutes`` of wall clock, whichever
@@ -26,20 +27,23 @@ from tqdm import tqdm
 from harness.api import hand_description
 from policies import checkpoint
 from policies.data import GraspData
+from policies.cvae import CVAEConfig, GraspCVAE
 from policies.grasp_diffusion import DiffusionConfig, GraspDiffusion
 
 KIND = "grasp-diffusion"
+KINDS = {"grasp-diffusion": (DiffusionConfig, GraspDiffusion), "grasp-cvae": (CVAEConfig, GraspCVAE)}
 
 
-def build(ck: dict) -> GraspDiffusion:
+def build(ck: dict):
     """The model of a checkpoint, its weights loaded."""
-    model = GraspDiffusion(DiffusionConfig(**ck["config"]), ck["hand"], ck["mean"].numpy(), ck["std"].numpy(),
-                           ck["limits"].numpy())
+    config_cls, model_cls = KINDS[ck["kind"]]
+    model = model_cls(config_cls(**ck["config"]), ck["hand"], ck["mean"].numpy(), ck["std"].numpy(),
+                      ck["limits"].numpy())
     model.load_state_dict(ck["model"])
     return model.eval()
 
 
-def train(data_path: str | Path, out: str | Path, config: DiffusionConfig = DiffusionConfig(), steps: int = 10**9,
+def train(data_path: str | Path, out: str | Path, config=DiffusionConfig(), steps: int = 10**9,
           minutes: float = 30.0, batch: int = 128, lr: float = 2e-4, seed: int = 0, save_every: int = 500,
           progress: bool = True, command: str = "", objects_per_batch: int = 8) -> dict:
     torch.manual_seed(seed)
@@ -47,13 +51,14 @@ def train(data_path: str | Path, out: str | Path, config: DiffusionConfig = Diff
     data = GraspData.load(data_path, config.n_points)
     hand = hand_description(data.hand)
     mean, std = data.grasps.mean(0), data.grasps.std(0)
-    model = GraspDiffusion(config, data.hand, mean.numpy(), std.numpy(), hand.joint_limits)
-    groups = [model.encoder.group(c) for c in data.clouds]  # the token centres of each object, once
+    kind = next(k for k, (c, _) in KINDS.items() if isinstance(config, c))
+    model = KINDS[kind][1](config, data.hand, mean.numpy(), std.numpy(), hand.joint_limits)
+    groups = [model.group(c) for c in data.clouds]  # the token centres of each object, once
     opt = torch.optim.Adam(model.parameters(), lr=lr)
     gen = torch.Generator().manual_seed(seed)
     step, losses = 0, []
     if out.exists():
-        ck = checkpoint.load(out, KIND, data.hand)
+        ck = checkpoint.load(out, kind, data.hand)
         if ck["data_sha256"] != data.sha256 or ck["config"] != config.to_dict():
             raise checkpoint.CheckpointError(f"{out} was trained on other data or another configuration; "
                                              "use another --out")
@@ -64,7 +69,7 @@ def train(data_path: str | Path, out: str | Path, config: DiffusionConfig = Diff
     log = out.with_name(out.stem + ".log.csv")
 
     def save() -> None:
-        checkpoint.save(out, {"kind": KIND, "hand": data.hand, "config": config.to_dict(), "mean": mean, "std": std,
+        checkpoint.save(out, {"kind": kind, "hand": data.hand, "config": config.to_dict(), "mean": mean, "std": std,
                               "limits": torch.as_tensor(hand.joint_limits, dtype=torch.float32),
                               "model": model.state_dict(), "optimizer": opt.state_dict(), "generator": gen.get_state(),
                               "step": step, "losses": losses, "data_sha256": data.sha256, "command": command,
@@ -73,7 +78,7 @@ def train(data_path: str | Path, out: str | Path, config: DiffusionConfig = Diff
     t0 = time.perf_counter()
     new_log = not log.exists() or step == 0
     with open(log, "w" if new_log else "a", newline="") as f, \
-            tqdm(total=steps if steps < 10**9 else None, initial=step, desc="train grasp-diffusion",
+            tqdm(total=steps if steps < 10**9 else None, initial=step, desc=f"train {kind}",
                  disable=not progress, file=sys.stderr) as bar:
         w = csv.writer(f)
         if new_log:
@@ -100,21 +105,26 @@ def train(data_path: str | Path, out: str | Path, config: DiffusionConfig = Diff
 
 
 def main(argv: list[str] | None = None) -> int:
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument("--kind", choices=list(KINDS), default=KIND)
+    kind = pre.parse_known_args(argv)[0].kind
+    config_cls = KINDS[kind][0]
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--kind", choices=list(KINDS), default=KIND, help="which model to train")
     ap.add_argument("--data", required=True, help="a data-engine grasp file")
     ap.add_argument("--out", required=True, help="checkpoint path (reruns resume)")
-    ap.add_argument("--steps", type=int, default=10**9)
-    ap.add_argument("--minutes", type=float, default=30.0)
+    ap.add_argument("--steps", type=int, default=10**9, help="stop after this many steps")
+    ap.add_argument("--minutes", type=float, default=30.0, help="stop after this much wall clock")
     ap.add_argument("--batch", type=int, default=128)
     ap.add_argument("--objects-per-batch", type=int, default=8)
     ap.add_argument("--lr", type=float, default=2e-4)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--save-every", type=int, default=500)
     ap.add_argument("--quiet", action="store_true")
-    for f in fields(DiffusionConfig):
+    for f in fields(config_cls):
         ap.add_argument(f"--{f.name.replace('_', '-')}", type=type(f.default), default=f.default)
     args = ap.parse_args(argv)
-    config = DiffusionConfig(**{f.name: getattr(args, f.name) for f in fields(DiffusionConfig)})
+    config = config_cls(**{f.name: getattr(args, f.name) for f in fields(config_cls)})
     try:
         report = train(args.data, args.out, config, args.steps, args.minutes, args.batch, args.lr, args.seed,
                        args.save_every, not args.quiet, command=" ".join(["python -m policies.train", *sys.argv[1:]]),

@@ -83,3 +83,24 @@ def test_policies_use_only_the_public_api():
         for line in f.read_text().splitlines():
             if line.startswith(("from harness", "import harness")):
                 assert line.startswith("from harness.api import"), (f.name, line)
+
+
+def test_the_cvae_trains_and_samples_valid_grasps_with_and_without_adaptation(one_object, tmp_path):
+    from harness.api import resolve_object
+    from policies.cvae import CVAEConfig
+    from policies.guidance import PenetrationCost
+    from policies.kinematics import HandKinematics
+    from harness.api import hand_description
+
+    cfg = CVAEConfig(width=32, tokens=8, latent=8, hidden=64, n_points=256)
+    train(one_object, tmp_path / "c.pt", cfg, steps=300, batch=32, lr=3e-3, progress=False)
+    ck = checkpoint.load(tmp_path / "c.pt", "grasp-cvae", "shadow")
+    model = build(ck)
+    assert np.mean(ck["losses"][-50:]) < 0.5 * np.mean(ck["losses"][:50])
+    cloud = object_cloud("box_00", cfg.n_points)
+    plain = model.sample(cloud, 8, torch.Generator().manual_seed(0))
+    cost = PenetrationCost(resolve_object("box_00"), HandKinematics(hand_description("shadow")))
+    adapted = model.sample(cloud, 8, torch.Generator().manual_seed(0), cost=cost, tta_steps=30, tta_lr=2e-3)
+    assert cost(adapted.double()).mean() <= cost(plain.double()).mean()
+    lim = model.limits
+    assert ((adapted[:, 9:] >= lim[:, 0] - 1e-6) & (adapted[:, 9:] <= lim[:, 1] + 1e-6)).all()
