@@ -92,6 +92,38 @@ def cmd_grasp_synth(args) -> int:
     return 0
 
 
+def cmd_grasp_gen(args) -> int:
+    from harness.sim.objects import expand_object_refs
+
+    try:
+        objects = expand_object_refs(args.objects)
+    except ValueError as e:
+        raise InputError(str(e)) from None
+    if args.generator == "copy":
+        from harness.grasp.copy import copy_grasps
+
+        if not args.train:
+            raise InputError("--generator copy needs --train GRASPS.npz (the training grasps it copies)")
+        report = copy_grasps(args.train, objects, args.n_per_object, args.out, args.seed, args.object_scale)
+    else:
+        from policies.checkpoint import CheckpointError
+        from policies.generate import CVAEGenerator, DiffusionGenerator, write_grasps
+        from policies.shipped import default_checkpoint, default_guidance
+
+        try:
+            ckpt = args.checkpoint or default_checkpoint(args.generator)
+            if args.generator == "diffusion":
+                lam = default_guidance() if args.guidance is None else args.guidance
+                gen = DiffusionGenerator(ckpt, guidance=lam, ddim_steps=args.steps if args.ddim else None)
+            else:
+                gen = CVAEGenerator(ckpt, tta_steps=args.tta_steps)
+        except CheckpointError as e:
+            raise InputError(str(e)) from None
+        report = write_grasps(gen, objects, args.n_per_object, args.out, args.seed, args.object_scale)
+    print(json.dumps(report, indent=2))
+    return 0
+
+
 def cmd_clutter_make(args) -> int:
     from harness.arm.dataset import make_dataset
 
@@ -242,6 +274,26 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0, help="a built-in object's candidates come from (seed, its index), a mesh's from (seed, its bytes and scale)")
     protocol_args(s)
     s.set_defaults(fn=cmd_grasp_synth)
+
+    gg = sub.add_parser("grasp-gen", help="generate grasps with a trained generator or the copy baseline",
+                        description="Sample grasps for objects with the SceneDiffuser diffusion model (guided by "
+                        "penetration unless --guidance 0), the cVAE baseline (with --tta-steps, test-time "
+                        "adaptation), or copy (the nearest training object's grasps, unchanged), into a grasp file "
+                        "that grasp-eval scores unchanged.")
+    gg.add_argument("--generator", choices=["diffusion", "cvae", "copy"], default="diffusion", help="which generator")
+    gg.add_argument("--checkpoint", default=None, help="diffusion or cvae: a checkpoint (default: the shipped one)")
+    gg.add_argument("--guidance", type=float, default=None,
+                    help="diffusion: the guidance scale lambda (default: the shipped model's tuned value; 0 turns it off)")
+    gg.add_argument("--steps", type=int, default=10, help="with --ddim: the number of DDIM steps")
+    gg.add_argument("--ddim", action="store_true", help="diffusion: sample with DDIM instead of all T DDPM steps")
+    gg.add_argument("--tta-steps", type=int, default=0, help="cvae: test-time adaptation steps (0: none)")
+    gg.add_argument("--train", default=None, help="copy: the training grasp file to copy from")
+    gg.add_argument("--objects", default="test", help="splits, built-in names, mesh files and directories, mixed")
+    gg.add_argument("--object-scale", type=float, default=1.0, help="scale applied to mesh files")
+    gg.add_argument("--n-per-object", type=int, default=64, help="grasps per object")
+    gg.add_argument("--seed", type=int, default=0, help="object k's samples come from (seed, k)")
+    gg.add_argument("--out", required=True, help="output grasp file (.npz)")
+    gg.set_defaults(fn=cmd_grasp_gen)
 
     c = sub.add_parser("clutter-make", help="Franka clutter dataset: scenes, IK problems, OMPL trajectories",
                        description="Make seeded tabletop scenes for the Franka Panda, start/goal problems solved by mink IK, and an OMPL expert path for each, with a train/test split. The same seed gives the same files; a killed run resumes.")

@@ -56,6 +56,48 @@ class DiffusionGenerator:
         return out.double().numpy()
 
 
+class CVAEGenerator:
+    """The cVAE baseline; ``tta_steps`` > 0 post-optimises each sample's penetration (TTA)."""
+
+    def __init__(self, ckpt: str, tta_steps: int = 0, tta_lr: float = 2e-3, hand: str | None = None):
+        ck = checkpoint.load(ckpt, "grasp-cvae", hand)
+        self.model, self.hand = build(ck), ck["hand"]
+        self.tta_steps, self.tta_lr = tta_steps, tta_lr
+        self.fk = HandKinematics(hand_description(self.hand)) if tta_steps > 0 else None
+        self.source = {"checkpoint": str(ckpt), "tta_steps": tta_steps, "tta_lr": tta_lr}
+
+    def generate(self, obj_ref: str, n: int, seed: int = 0, scale: float = 1.0) -> np.ndarray:
+        cloud = object_cloud(obj_ref, self.model.config.n_points, scale)
+        cost = PenetrationCost(resolve_object(obj_ref, scale), self.fk) if self.tta_steps > 0 else None
+        g = torch.Generator().manual_seed(int(seed))
+        return self.model.sample(cloud, n, g, cost, self.tta_steps, self.tta_lr).double().numpy()
+
+
+def write_grasps(generator, objects: list[str], n_per_object: int, out, seed: int = 0, scale: float = 1.0) -> dict:
+    """A grasp file of ``n_per_object`` samples per object, that grasp-eval scores unchanged;
+    object k's samples come from seed (seed, k), so one object's grasps do not depend on the others."""
+    import json
+    import time
+    from pathlib import Path
+
+    rows, names, seconds = [], [], 0.0
+    for k, o in enumerate(objects):
+        t = time.perf_counter()
+        rows.append(generator.generate(o, n_per_object, seed=seed * 1_000_003 + k, scale=scale))
+        seconds += time.perf_counter() - t
+        names += [o] * n_per_object
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    extra = {"object_scale": np.asarray([scale if o.lower().endswith((".obj", ".stl", ".ply")) else 1.0
+                                         for o in names])} if scale != 1.0 else {}
+    tmp = out.with_name(out.stem + ".tmp.npz")
+    np.savez(tmp, qpos=np.concatenate(rows), object=np.asarray(names), hand=np.asarray(generator.hand),
+             made_by=np.asarray(json.dumps({**generator.source, "seed": seed}, sort_keys=True)), **extra)
+    tmp.replace(out)
+    n = len(names)
+    return {"out": str(out), "n_grasps": n, "seconds": round(seconds, 2), "samples_per_s": round(n / seconds, 2)}
+
+
 class GeneratorModule(TensorDictModuleBase):
     def __init__(self, generator, seed: int = 0):
         super().__init__()

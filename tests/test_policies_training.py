@@ -104,3 +104,49 @@ def test_the_cvae_trains_and_samples_valid_grasps_with_and_without_adaptation(on
     assert cost(adapted.double()).mean() <= cost(plain.double()).mean()
     lim = model.limits
     assert ((adapted[:, 9:] >= lim[:, 0] - 1e-6) & (adapted[:, 9:] <= lim[:, 1] + 1e-6)).all()
+
+
+@pytest.fixture(scope="module")
+def tiny_ckpt(one_object, tmp_path_factory):
+    path = tmp_path_factory.mktemp("ck") / "tiny.pt"
+    train(one_object, path, TINY, steps=150, batch=16, lr=3e-3, progress=False)
+    return path
+
+
+def test_grasp_gen_writes_files_grasp_eval_scores_and_repeats_with_a_seed(tiny_ckpt, one_object, tmp_path, capsys):
+    import json
+
+    from harness.api import evaluate_file, get_protocol
+    from harness.cli import main
+
+    base = ["grasp-gen", "--checkpoint", str(tiny_ckpt), "--objects", "box_00,union_03", "--n-per-object", "3",
+            "--guidance", "0"]
+    assert main(base + ["--out", str(tmp_path / "a.npz")]) == 0
+    assert main(base + ["--out", str(tmp_path / "b.npz")]) == 0
+    a, b = np.load(tmp_path / "a.npz"), np.load(tmp_path / "b.npz")
+    assert np.array_equal(a["qpos"], b["qpos"]) and a["qpos"].shape == (6, 33)
+    s = evaluate_file(tmp_path / "a.npz", tmp_path / "ev", get_protocol(), progress=False)
+    assert s["n_grasps"] == 6 and s["n_invalid"] == 0  # every sample is a valid grasp vector
+    assert main(base[:-1] + ["5", "--ddim", "--steps", "5", "--out", str(tmp_path / "g.npz")]) == 0  # guided, DDIM
+    out = capsys.readouterr().out
+    report = json.loads(out[out.rindex("{\n"):])
+    assert report["n_grasps"] == 6 and report["samples_per_s"] > 0
+    assert main(["grasp-gen", "--generator", "copy", "--train", str(one_object), "--objects", "box_00",
+                 "--n-per-object", "2", "--out", str(tmp_path / "c.npz")]) == 0
+    assert main(["grasp-gen", "--checkpoint", str(tmp_path / "nope.pt"), "--out", str(tmp_path / "x.npz")]) == 2
+
+
+def test_the_generator_module_fills_a_batched_grasp_env(tiny_ckpt):
+    from harness.envs import GraspEnv
+    from policies.generate import DiffusionGenerator, GeneratorModule
+
+    env = GraspEnv(objects=["box_00", "union_03"], batch_size=(4,))
+    module = GeneratorModule(DiffusionGenerator(str(tiny_ckpt)))
+    td = module(env.reset())
+    assert td["action"].shape == (4, 33)
+    nxt = env.step(td)["next"]
+    assert nxt["reward"].shape == (4, 1) and nxt["status"].shape == (4,)
+    env.set_seed(0)
+    first = module(env.reset())["action"]
+    env.set_seed(0)
+    assert torch.equal(module(env.reset())["action"], first)  # the same episodes give the same grasps
