@@ -108,13 +108,16 @@ def cmd_grasp_gen(args) -> int:
     else:
         from policies.checkpoint import CheckpointError
         from policies.generate import CVAEGenerator, DiffusionGenerator, write_grasps
-        from policies.shipped import default_checkpoint, default_guidance
+        from policies.shipped import default_checkpoint, defaults
 
+        shipped = defaults().get(args.generator, {})
         try:
             ckpt = args.checkpoint or default_checkpoint(args.generator)
             if args.generator == "diffusion":
-                lam = default_guidance() if args.guidance is None else args.guidance
-                gen = DiffusionGenerator(ckpt, guidance=lam, ddim_steps=args.steps if args.ddim else None)
+                lam = float(shipped.get("guidance", 0.0)) if args.guidance is None else args.guidance
+                gen = DiffusionGenerator(ckpt, guidance=lam, ddim_steps=args.steps if args.ddim else None,
+                                         window=tuple(shipped.get("window", (0, 10**9))),
+                                         attraction=args.attraction, self_penetration=args.self_penetration)
             else:
                 gen = CVAEGenerator(ckpt, tta_steps=args.tta_steps)
         except CheckpointError as e:
@@ -286,7 +289,12 @@ def build_parser() -> argparse.ArgumentParser:
                     help="diffusion: the guidance scale lambda (default: the shipped model's tuned value; 0 turns it off)")
     gg.add_argument("--steps", type=int, default=10, help="with --ddim: the number of DDIM steps")
     gg.add_argument("--ddim", action="store_true", help="diffusion: sample with DDIM instead of all T DDPM steps")
-    gg.add_argument("--tta-steps", type=int, default=0, help="cvae: test-time adaptation steps (0: none)")
+    gg.add_argument("--attraction", type=float, default=0.0,
+                    help="diffusion, guided: weight of the fingertip surface-attraction term (not in the paper)")
+    gg.add_argument("--self-penetration", type=float, default=0.0,
+                    help="diffusion, guided: weight of the hand self-penetration term (not in the paper)")
+    gg.add_argument("--tta-steps", type=int, default=0,
+                    help="cvae: test-time adaptation steps on the penetration cost (0: the plain cVAE)")
     gg.add_argument("--train", default=None, help="copy: the training grasp file to copy from")
     gg.add_argument("--objects", default="test", help="splits, built-in names, mesh files and directories, mixed")
     gg.add_argument("--object-scale", type=float, default=1.0, help="scale applied to mesh files")

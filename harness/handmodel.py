@@ -43,6 +43,8 @@ class HandDescription:
     T_mount_root: np.ndarray  # (4, 4)
     joint_ids: np.ndarray  # (J,) model joint ids in grasp order
     geoms: tuple[CollisionGeom, ...]
+    palm_body: int
+    tip_bodies: tuple[int, ...]  # the bodies with collision geoms and none below them: fingertips
 
     @property
     def n_joints(self) -> int:
@@ -74,7 +76,15 @@ def hand_description(name: str, n_points: int = 3200) -> HandDescription:
         name=name, joint_names=spec.joint_names, joint_limits=m.jnt_range[jids].copy(),
         close_direction=np.asarray(spec.close_direction, float), flat_pose=np.asarray(spec.flat_pose, float),
         model=m, mount_body=m.body(MOUNT).id, root_body=m.body(spec.root_body).id,
-        T_mount_root=scene.T_mount_root.copy(), joint_ids=jids, geoms=tuple(geoms))
+        T_mount_root=scene.T_mount_root.copy(), joint_ids=jids, geoms=tuple(geoms),
+        palm_body=m.body(spec.palm_body).id, tip_bodies=_tips(m, {g.body_id for g in geoms}))
+
+
+def _tips(m: mujoco.MjModel, with_geoms: set[int]) -> tuple[int, ...]:
+    def below(b: int) -> bool:
+        return any(int(m.body_parentid[c]) == b and (c in with_geoms or below(c)) for c in range(b + 1, m.nbody))
+
+    return tuple(b for b in sorted(with_geoms) if not below(b))
 
 
 def _geom_by_order(hand_model: mujoco.MjModel, scene_model: mujoco.MjModel, g: int) -> int:

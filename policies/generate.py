@@ -1,10 +1,11 @@
 """Grasp generators for users: sampling a trained model, with or without guidance.
 
 ``DiffusionGenerator(checkpoint, guidance=lambda, ddim_steps=None)`` samples grasps for an
-object (a built-in name or a mesh path). With ``guidance > 0`` each reverse step is pushed
-down the gradient of the penetration cost phi_o (``policies.guidance``), scaled by lambda
-times the step's posterior variance, the gradient clipped per sample (the paper's
-optimisation guidance); ``guidance=0`` samples the model alone.
+object (a built-in name or a mesh path). With ``guidance > 0`` each reverse step whose t lies
+in ``window`` is pushed down the gradient of the penetration cost phi_o (``policies.guidance``),
+scaled by lambda times the step's posterior variance, the gradient clipped per sample (the
+paper's optimisation guidance); ``guidance=0`` samples the model alone. ``attraction`` and
+``self_penetration`` add those terms to phi with their weights (not in the paper).
 
 ``GeneratorModule(generator)`` is the same generator as a TensorDict module for
 ``GraspEnv``: it reads ``cloud`` and ``object`` (the object's name) and writes ``action``,
@@ -22,24 +23,29 @@ from harness.api import hand_description, resolve_object
 from policies import checkpoint
 from policies.data import object_cloud
 from policies.diffusion import Guidance
-from policies.guidance import PenetrationCost
+from policies.guidance import GraspCost, PenetrationCost, SelfPenetration, SurfaceAttraction
 from policies.kinematics import HandKinematics
 from policies.train import KIND, build
 
 
 class DiffusionGenerator:
     def __init__(self, ckpt: str, guidance: float = 0.0, ddim_steps: int | None = None, clip: float | None = 1.0,
-                 window: tuple[int, int] = (0, 10**9), hand: str | None = None):
+                 window: tuple[int, int] = (0, 10**9), hand: str | None = None, attraction: float = 0.0,
+                 self_penetration: float = 0.0):
         ck = checkpoint.load(ckpt, KIND, hand)
         self.model, self.hand = build(ck), ck["hand"]
         self.guidance, self.ddim_steps, self.clip, self.window = guidance, ddim_steps, clip, window
+        self.attraction, self.self_penetration = attraction, self_penetration
         self.fk = HandKinematics(hand_description(self.hand)) if guidance > 0 else None
-        self.source = {"checkpoint": str(ckpt), "guidance": guidance, "ddim_steps": ddim_steps}
+        self._self = SelfPenetration(self.fk) if guidance > 0 and self_penetration > 0 else None
+        self.source = {"checkpoint": str(ckpt), "guidance": guidance, "ddim_steps": ddim_steps, "window": list(window),
+                       "attraction": attraction, "self_penetration": self_penetration}
 
-    def _guidance(self, obj) -> Guidance | None:
+    def _guidance(self, obj, cloud: torch.Tensor) -> Guidance | None:
         if self.guidance <= 0:
             return None
-        cost = PenetrationCost(obj, self.fk)
+        attract = SurfaceAttraction(cloud, self.fk) if self.attraction > 0 else None
+        cost = GraspCost(PenetrationCost(obj, self.fk), attract, self.attraction, self._self, self.self_penetration)
         m = self.model
 
         def phi(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
@@ -52,7 +58,7 @@ class DiffusionGenerator:
         obj = resolve_object(obj_ref, scale)
         cloud = object_cloud(obj_ref, self.model.config.n_points, scale)
         g = torch.Generator().manual_seed(int(seed))
-        out = self.model.sample(cloud, n, g, self.ddim_steps, self._guidance(obj))
+        out = self.model.sample(cloud, n, g, self.ddim_steps, self._guidance(obj, cloud))
         return out.double().numpy()
 
 

@@ -7,6 +7,10 @@
 ``SurfaceAttraction`` (not in the paper; DexGrasp Anything found it helps) the distance of
     each fingertip's nearest surface point to the object: sum over tips of
     min_i |p_i - nearest object sample|, pulling the tips onto the surface.
+``SelfPenetration`` (not in the paper; DexGrasp Anything found it helps) how deep the hand's
+    capsules of different fingers overlap: each capsule's axis sampled at k points,
+    sum over capsule pairs on different fingers of max(0, r_a + r_b - min_ij |a_i - b_j|).
+``GraspCost`` a weighted sum of the three, the phi that guided sampling minimises.
 
 Each maps grasps (B, D) in the object frame to costs (B,), differentiably.
 """
@@ -76,11 +80,10 @@ class PenetrationCost(torch.nn.Module):
 class SurfaceAttraction(torch.nn.Module):
     """sum over fingertip geoms of the smallest distance from its points to the object's samples."""
 
-    def __init__(self, cloud: torch.Tensor, fk: HandKinematics, tip_bodies: list[str]):
+    def __init__(self, cloud: torch.Tensor, fk: HandKinematics, tip_bodies: tuple[int, ...] | None = None):
         super().__init__()
         self.cloud, self.fk = cloud[:, :3].to(fk.dtype), fk
-        m = fk.desc.model
-        tips = {m.body(b).id for b in tip_bodies}
+        tips = set(fk.desc.tip_bodies if tip_bodies is None else tip_bodies)
         counts = [len(g.points) for g in fk.desc.geoms]
         starts = np.cumsum([0, *counts])
         self.slices = [(int(starts[k]), int(starts[k + 1])) for k, g in enumerate(fk.desc.geoms) if g.body_id in tips]
@@ -92,3 +95,55 @@ class SurfaceAttraction(torch.nn.Module):
             d = torch.cdist(pts[:, a:b], self.cloud[None].expand(pts.shape[0], -1, -1))
             total = total + d.min(dim=-1).values.min(dim=-1).values
         return total
+
+
+_CAPSULE = 3  # mjtGeom
+
+
+def _finger_of(model, body: int, palm: int) -> int:
+    """The palm's child that ``body`` hangs from (its finger), or -1 for the palm and above."""
+    while body > 0 and int(model.body_parentid[body]) != palm:
+        body = int(model.body_parentid[body])
+    return body if body > 0 else -1
+
+
+class SelfPenetration(torch.nn.Module):
+    """sum over capsule pairs on different fingers of max(0, r_a + r_b - axis distance)."""
+
+    def __init__(self, fk: HandKinematics, k: int = 6):
+        super().__init__()
+        self.fk = fk
+        m, palm = fk.desc.model, fk.desc.palm_body
+        caps = [(i, g) for i, g in enumerate(fk.desc.geoms) if int(m.geom_type[g.geom_id]) == _CAPSULE]
+        finger = {i: _finger_of(m, g.body_id, palm) for i, g in caps}
+        self.index = [i for i, _ in caps if finger[i] >= 0]
+        self.radius = torch.as_tensor([m.geom_size[fk.desc.geoms[i].geom_id][0] for i in self.index], dtype=fk.dtype)
+        half = torch.as_tensor([m.geom_size[fk.desc.geoms[i].geom_id][1] for i in self.index], dtype=fk.dtype)
+        u = torch.linspace(-1.0, 1.0, k, dtype=fk.dtype)
+        self.axis = half[:, None] * u[None]  # (C, k) z offsets along each capsule's axis
+        fid = torch.as_tensor([finger[i] for i in self.index])
+        self.pairs = torch.triu(fid[:, None] != fid[None], diagonal=1).nonzero()  # (n_pairs, 2)
+
+    def forward(self, grasps: torch.Tensor) -> torch.Tensor:
+        poses = self.fk.geoms_world(grasps)
+        seg = torch.stack([poses[i][0][:, None] + self.axis[c][None, :, None] * poses[i][1][:, None, :, 2]
+                           for c, i in enumerate(self.index)], 1)  # (B, C, k, 3)
+        a, b = self.pairs[:, 0], self.pairs[:, 1]
+        d = torch.cdist(seg[:, a].flatten(0, 1), seg[:, b].flatten(0, 1)).amin((-1, -2)).view(len(grasps), -1)
+        return torch.relu(self.radius[a] + self.radius[b] - d).sum(-1)
+
+
+class GraspCost(torch.nn.Module):
+    """phi = penetration + w_attraction SurfaceAttraction + w_self SelfPenetration."""
+
+    def __init__(self, penetration: PenetrationCost, attraction: SurfaceAttraction | None = None,
+                 w_attraction: float = 0.0, self_penetration: SelfPenetration | None = None, w_self: float = 0.0):
+        super().__init__()
+        self.terms = [(1.0, penetration)]
+        if attraction is not None and w_attraction > 0:
+            self.terms.append((w_attraction, attraction))
+        if self_penetration is not None and w_self > 0:
+            self.terms.append((w_self, self_penetration))
+
+    def forward(self, grasps: torch.Tensor) -> torch.Tensor:
+        return sum(w * term(grasps) for w, term in self.terms)

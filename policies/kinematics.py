@@ -110,13 +110,16 @@ class HandKinematics(torch.nn.Module):
             ps.append(p)
         return torch.stack(ps, 1), torch.stack(Rs, 1)
 
+    def geoms_world(self, grasp: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """Each collision geom's position (B, 3) and rotation (B, 3, 3), in ``desc.geoms`` order."""
+        ps, Rs = self.bodies_world(grasp)
+        return [(ps[:, s] + Rs[:, s] @ gp, Rs[:, s] @ gR)
+                for s, gp, gR in zip(self._geom_slot, self._geom_pos, self._geom_rot)]
+
     def surface(self, grasp: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The hand's surface points (B, P, 3) and outward normals (B, P, 3)."""
-        ps, Rs = self.bodies_world(grasp)
         pts, nrm = [], []
-        for s, gp, gR, lp, ln in zip(self._geom_slot, self._geom_pos, self._geom_rot, self._pts, self._nrm):
-            R = Rs[:, s] @ gR
-            p = ps[:, s] + Rs[:, s] @ gp
+        for (p, R), lp, ln in zip(self.geoms_world(grasp), self._pts, self._nrm):
             pts.append(p[:, None, :] + lp @ R.transpose(1, 2))
             nrm.append(ln @ R.transpose(1, 2))
         return torch.cat(pts, 1), torch.cat(nrm, 1)

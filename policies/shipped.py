@@ -27,7 +27,3 @@ def default_checkpoint(generator: str) -> str:
         raise CheckpointError(f"no {generator} checkpoint is shipped yet ({path}); train one with "
                               "python -m policies.train and pass --checkpoint")
     return str(path)
-
-
-def default_guidance() -> float:
-    return float(defaults().get("diffusion", {}).get("guidance", 0.0))

@@ -38,3 +38,44 @@ def test_a_guidance_step_lowers_the_penetration(known_good):
         grad, = torch.autograd.grad(phi.sum(), x)
         step = x.detach() - 1e-3 * grad / grad.norm()
         assert cost(step).item() < phi.item()
+
+
+def test_self_penetration_matches_mujocos_capsule_distances_and_a_step_lowers_it():
+    import mujoco
+
+    from policies.guidance import SelfPenetration
+
+    desc = hand_description("shadow")
+    fk = HandKinematics(desc)
+    cost = SelfPenetration(fk, k=21)
+    m, d = desc.model, mujoco.MjData(desc.model)
+    rng = np.random.default_rng(0)
+    lo, hi = desc.joint_limits.T
+    seen = 0
+    for _ in range(30):
+        q = rng.uniform(lo, hi)
+        d.qpos[m.jnt_qposadr[desc.joint_ids]] = q
+        mujoco.mj_kinematics(m, d)
+        ids = [desc.geoms[i].geom_id for i in cost.index]
+        ref = sum(max(0.0, -mujoco.mj_geomDistance(m, d, ids[a], ids[b], 0.05, None)) for a, b in cost.pairs.tolist())
+        g = torch.as_tensor(np.concatenate([[0, 0, 0, 1, 0, 0, 0, 1, 0], q])[None])
+        ours = cost(g).item()
+        assert abs(ours - ref) < 1.5e-3 * max(1, len(cost.pairs))  # the axis sampling's error only
+        seen += ref > 0
+        if ref > 1e-3:
+            x = g.clone().requires_grad_(True)
+            grad, = torch.autograd.grad(cost(x).sum(), x)
+            assert cost(x.detach() - 1e-3 * grad / grad.norm()).item() < ours
+    assert seen >= 5  # random configurations do overlap fingers
+
+
+def test_surface_attraction_is_the_fingertips_distance_to_the_object():
+    from policies.data import object_cloud
+    from policies.guidance import SurfaceAttraction
+
+    fk = HandKinematics(hand_description("shadow"))
+    cloud = object_cloud("box_00", 2048)
+    g = torch.as_tensor(np.concatenate([[0.3, 0, 0, 1, 0, 0, 0, 1, 0], hand_description("shadow").flat_pose])[None])
+    far, near = SurfaceAttraction(cloud, fk)(g).item(), SurfaceAttraction(cloud, fk)(g * torch.tensor(
+        [0.5] * 3 + [1] * 30, dtype=g.dtype)).item()
+    assert far > 5 * 0.1 and near < far  # five tips, each at least 10 cm away when the hand is 30 cm off
