@@ -1,12 +1,16 @@
 """``harness demo``: the main job, on built-in data, with nothing downloaded.
 
-It scores what ships today, the data-engine grasps on three built-in test objects and the
-``l2`` and ``ompl`` planners on a small seeded clutter set, then renders one push test and
-one plan and writes the report. Every step resumes. With no GL library the videos are
+It scores what ships today: the data-engine grasps on three built-in test objects, the
+shipped generators on the same objects (the diffusion model with and without guidance, and
+the cVAE; ``policies.shipped``), and the ``l2`` and ``ompl`` planners on a small seeded
+clutter set; then it renders one push test and one plan and writes the report, whose first
+table compares every grasp source. Every step resumes. With no GL library the videos are
 skipped, with one line saying why, and everything else is still done.
 
-    OUT/data/       grasp file, stats, clutter dataset
-    OUT/grasp/      grasp-eval results           OUT/plan_l2/, OUT/plan_ompl/   plan-eval results
+    OUT/data/       grasp files, stats, clutter dataset
+    OUT/grasp/      grasp-eval results of the data engine
+    OUT/gen_<name>/ grasp-eval results of each shipped generator
+    OUT/plan_l2/, OUT/plan_ompl/   plan-eval results
     OUT/videos/     grasp_push.mp4, plan_ompl.mp4
     OUT/report.md, OUT/report.html
 """
@@ -18,6 +22,26 @@ import time
 from pathlib import Path
 
 DEMO_OBJECTS = ["box_04", "union_03", "convex_03"]
+GEN_PER_OBJECT = 8
+
+
+def _generators() -> dict:
+    """The shipped generators, by report name; none when no checkpoint is shipped."""
+    from policies.checkpoint import CheckpointError
+    from policies.generate import CVAEGenerator, DiffusionGenerator
+    from policies.shipped import default_checkpoint, defaults
+
+    d = defaults().get("diffusion", {})
+    try:
+        diffusion, cvae = default_checkpoint("diffusion"), default_checkpoint("cvae")
+    except CheckpointError:
+        return {}
+    return {
+        "diffusion_guided": lambda: DiffusionGenerator(diffusion, guidance=float(d.get("guidance", 0.0)),
+                                                       window=tuple(d.get("window", (0, 10**9)))),
+        "diffusion_no_guidance": lambda: DiffusionGenerator(diffusion),
+        "cvae": lambda: CVAEGenerator(cvae),
+    }
 
 
 def run_demo(out: str | Path = "results/demo", workers: int = 2, progress: bool = True) -> dict:
@@ -43,6 +67,14 @@ def run_demo(out: str | Path = "results/demo", workers: int = 2, progress: bool 
     grasps = out / "data" / "test_grasps.npz"
     synthesize(DEMO_OBJECTS, 10, grasps, protocol=protocol, workers=workers, progress=progress)
     g = evaluate_file(grasps, out / "grasp", protocol, workers=workers, progress=progress)
+    from policies.generate import write_grasps
+
+    generated = {}
+    for name, make in _generators().items():
+        path = out / "data" / f"gen_{name}.npz"
+        if not path.exists():
+            write_grasps(make(), DEMO_OBJECTS, GEN_PER_OBJECT, path, seed=0)
+        generated[name] = evaluate_file(path, out / f"gen_{name}", protocol, workers=workers, progress=progress)
     scenes = out / "data" / "clutter"
     make_dataset(scenes, n_scenes=4, n_test=2, trajectories_per_scene=5, workers=workers, progress=progress)
     plans = {p: evaluate_planner(p, scenes, "test", out / f"plan_{p}", workers=workers, progress=progress)
@@ -63,6 +95,8 @@ def run_demo(out: str | Path = "results/demo", workers: int = 2, progress: bool 
     md, page = write_report(out)
     report = {
         "grasp": {k: g[k] for k in ("n_grasps", "success_rate", "penetration_mm_mean", "diversity_rad")},
+        **{f"gen_{name}": {k: s[k] for k in ("n_grasps", "success_rate", "success_rate_pen_3mm", "penetration_mm_mean")}
+           for name, s in generated.items()},
         **{f"plan_{p}": {k: s[k] for k in ("n_problems", "success_rate", "reach_rate", "mean_steps", "collision_rate")}
            for p, s in plans.items()},
         "stats": str(stats_path_for(grasps)), "report": [str(md), str(page)], "videos_skipped": videos_skipped,

@@ -76,8 +76,11 @@ def _thumbnail(video: Path, path: Path) -> Path | None:
     return path
 
 
-GRASP_KEYS = ("n_grasps", "n_invalid", "n_unstable", "success_rate", "success_rate_pen_ok", "diversity_rad",
+GRASP_KEYS = ("n_grasps", "n_invalid", "n_unstable", "success_rate", "success_rate_pen_ok", "success_rate_pen_3mm",
+              "diversity_rad",
               "penetration_mm_mean", "penetration_mm_mean_success", "self_penetration_mm_mean", "contact_links_mean")
+COMPARE_KEYS = ("n_grasps", "success_rate", "success_rate_pen_ok", "success_rate_pen_3mm", "penetration_mm_mean",
+                "diversity_rad")
 PLAN_KEYS = ("n_problems", "n_invalid", "n_unstable", "success_rate", "reach_rate", "mean_steps",
              "collision_rate", "penetrating_collision_rate", "self_collision_rate", "max_penetration_mm", "max_contact_force_n",
              "mean_path_length_rad", "final_ee_position_error_mm", "planning_time_ms_per_step")
@@ -93,6 +96,11 @@ def write_report(directory: str | Path) -> tuple[Path, Path]:
     assets = root / "report_assets"
     assets.mkdir(exist_ok=True)
     blocks: list[tuple[str, object]] = [("h1", f"Results: {root.name}")]
+    grasp_runs = [(p.parent.relative_to(root).as_posix() or ".", json.loads(p.read_text())) for p in summaries]
+    grasp_runs = [(rel, s) for rel, s in grasp_runs if "n_grasps" in s]
+    if len(grasp_runs) > 1:
+        blocks.append(("h2", "Grasp sources compared"))
+        blocks.append(("grid", (COMPARE_KEYS, [(rel, [_fmt(s.get(k)) for k in COMPARE_KEYS]) for rel, s in grasp_runs])))
     for s_path in summaries:
         s = json.loads(s_path.read_text())
         rel = s_path.parent.relative_to(root).as_posix() or "."
@@ -136,6 +144,13 @@ def write_report(directory: str | Path) -> tuple[Path, Path]:
         elif kind == "table":
             md += ["| metric | value |", "|---|---|"] + [f"| {k} | {v} |" for k, v in val] + [""]
             page.append("<table>" + "".join(f"<tr><td>{html.escape(k)}</td><td>{html.escape(v)}</td></tr>" for k, v in val) + "</table>")
+        elif kind == "grid":
+            keys, rows = val
+            md += ["| results | " + " | ".join(keys) + " |", "|---" * (len(keys) + 1) + "|"]
+            md += [f"| {rel} | " + " | ".join(cells) + " |" for rel, cells in rows] + [""]
+            page.append("<table><tr><td>results</td>" + "".join(f"<td>{html.escape(k)}</td>" for k in keys) + "</tr>"
+                        + "".join("<tr><td>" + html.escape(rel) + "</td>" + "".join(
+                            f"<td>{html.escape(c)}</td>" for c in cells) + "</tr>" for rel, cells in rows) + "</table>")
         elif kind == "img":
             md.append(f"![{val.stem}]({val.relative_to(root).as_posix()})\n")
             page.append(f"<p><img src='data:image/png;base64,{base64.b64encode(val.read_bytes()).decode()}'/></p>")

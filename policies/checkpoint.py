@@ -4,6 +4,9 @@ A checkpoint is a dict of tensors and plain Python values: ``kind`` (which model
 ``version``, ``hand``, ``config``, the normalisation ``mean``/``std`` and joint ``limits``,
 the ``model`` state, and for resuming the ``optimizer`` state, the generator state and the
 ``step``, with the training ``command``, the data file's SHA-256 and the losses so far.
+
+``ship`` writes the copy that goes in the repository: the same, without the optimizer and
+generator states (it cannot be resumed, only sampled), the losses thinned to every 10th.
 """
 
 from __future__ import annotations
@@ -46,3 +49,16 @@ def load(path: str | Path, kind: str, hand: str | None = None) -> dict:
     if hand is not None and ck.get("hand") != hand:
         raise CheckpointError(f"checkpoint {str(path)!r} is for hand {ck.get('hand')!r}, not {hand!r}")
     return ck
+
+
+TRAINING_ONLY = ("optimizer", "generator")
+
+
+def ship(src: str | Path, dst: str | Path, kind: str) -> dict:
+    """Write ``src`` without its training-only state to ``dst``; return what was kept."""
+    ck = load(src, kind)
+    kept = {k: v for k, v in ck.items() if k not in TRAINING_ONLY and k != "version"}
+    kept["losses"] = list(ck["losses"])[::10]
+    kept["shipped_from"] = str(src)
+    save(dst, kept)
+    return kept

@@ -92,16 +92,30 @@ Guide = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]  # (x (B, D), t (B,
 
 @dataclass(frozen=True)
 class Guidance:
+    """The guided shift of a step's mean.
+
+    ``form="variance"`` (the paper's equation): -lambda var_t clip_norm(grad phi), the gradient's
+    norm capped per sample at ``clip``. ``form="appendix"`` (the appendix's "scale divided by
+    Sigma", as the authors' code does it): -clip_value(lambda grad phi), each entry clipped
+    to [-clip, clip], whatever the step's variance.
+    """
+
     phi: Guide
     scale: float = 1.0  # lambda
     window: tuple[int, int] = (0, 10**9)  # guided steps: t in [lo, hi)
-    clip: float | None = 1.0  # per-sample gradient norm cap (None: no clipping)
+    clip: float | None = 1.0  # per-sample gradient norm cap, or per-entry cap (None: no clipping)
+    form: str = "variance"
 
 
 def _guided_shift(g: Guidance, x: torch.Tensor, t: torch.Tensor, var: torch.Tensor) -> torch.Tensor:
     with torch.enable_grad():
         x = x.detach().requires_grad_(True)
         grad, = torch.autograd.grad(g.phi(x, t).sum(), x)
+    if g.form == "appendix":
+        shift = g.scale * grad
+        return -(shift.clamp(-g.clip, g.clip) if g.clip is not None else shift)
+    if g.form != "variance":
+        raise ValueError(f"guidance form {g.form!r}: use variance or appendix")
     if g.clip is not None:
         norm = grad.norm(dim=-1, keepdim=True).clamp_min(1e-12)
         grad = grad * (g.clip / norm).clamp(max=1.0)

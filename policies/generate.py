@@ -5,7 +5,8 @@ object (a built-in name or a mesh path). With ``guidance > 0`` each reverse step
 in ``window`` is pushed down the gradient of the penetration cost phi_o (``policies.guidance``),
 scaled by lambda times the step's posterior variance, the gradient clipped per sample (the
 paper's optimisation guidance); ``guidance=0`` samples the model alone. ``attraction`` and
-``self_penetration`` add those terms to phi with their weights (not in the paper).
+``self_penetration`` add those terms to phi with their weights (not in the paper). The cost
+reads ``guide_points`` samples of the hand's surface (the benchmark's metric reads 3,200).
 
 ``GeneratorModule(generator)`` is the same generator as a TensorDict module for
 ``GraspEnv``: it reads ``cloud`` and ``object`` (the object's name) and writes ``action``,
@@ -31,15 +32,16 @@ from policies.train import KIND, build
 class DiffusionGenerator:
     def __init__(self, ckpt: str, guidance: float = 0.0, ddim_steps: int | None = None, clip: float | None = 1.0,
                  window: tuple[int, int] = (0, 10**9), hand: str | None = None, attraction: float = 0.0,
-                 self_penetration: float = 0.0):
+                 self_penetration: float = 0.0, guide_points: int = 1024, form: str = "variance"):
         ck = checkpoint.load(ckpt, KIND, hand)
         self.model, self.hand = build(ck), ck["hand"]
         self.guidance, self.ddim_steps, self.clip, self.window = guidance, ddim_steps, clip, window
-        self.attraction, self.self_penetration = attraction, self_penetration
-        self.fk = HandKinematics(hand_description(self.hand)) if guidance > 0 else None
+        self.attraction, self.self_penetration, self.form = attraction, self_penetration, form
+        self.fk = HandKinematics(hand_description(self.hand, guide_points)) if guidance > 0 else None
         self._self = SelfPenetration(self.fk) if guidance > 0 and self_penetration > 0 else None
         self.source = {"checkpoint": str(ckpt), "guidance": guidance, "ddim_steps": ddim_steps, "window": list(window),
-                       "attraction": attraction, "self_penetration": self_penetration}
+                       "attraction": attraction, "self_penetration": self_penetration,
+                       "guide_points": guide_points, "form": form, "clip": clip}
 
     def _guidance(self, obj, cloud: torch.Tensor) -> Guidance | None:
         if self.guidance <= 0:
@@ -51,7 +53,7 @@ class DiffusionGenerator:
         def phi(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
             return cost(m.output_map(m.denormalise(x)).double()).to(x.dtype)
 
-        return Guidance(phi, self.guidance, self.window, self.clip)
+        return Guidance(phi, self.guidance, self.window, self.clip, self.form)
 
     def generate(self, obj_ref: str, n: int, seed: int = 0, scale: float = 1.0) -> np.ndarray:
         """``n`` grasp vectors (n, D) for the object, in its frame."""

@@ -11,12 +11,13 @@ and samples/s on this CPU.
 
     python scripts/reproduce_grasp_table.py --train data/train400.npz [--out results/grasp_table]
         [--n-per-object 64] [--splits test,novel] [--presets strict,scenediffuser,dexgraspbench]
-        [--ablations] [--linear CKPT]
+        [--ablations] [--schedules COSINE_CKPT LINEAR_CKPT]
 
 ``--ablations`` adds, on ``test`` under ``strict``: the guidance scale lambda in
 {0.1, 0.5, 1, 10}, DDIM with 10 and 30 steps against the 100 DDPM steps, and the extra
-guidance terms (fingertip attraction, self-penetration). ``--linear CKPT`` adds the same model
-trained with the authors' linear schedule. Every file is kept under ``--out``: a rerun skips
+guidance terms (fingertip attraction, self-penetration), the whole window of steps guided, and
+the appendix's form of the step (mu + clip(lambda grad), no variance factor). ``--schedules`` adds two models
+trained alike for the same steps, with the cosine schedule and with the authors' linear one. Every file is kept under ``--out``: a rerun skips
 what is done, so a killed run resumes. The markdown tables go to ``OUT/table.md``.
 """
 
@@ -93,10 +94,13 @@ def _makers(args, defaults: dict) -> dict:
         ablations["guided + self-penetration"] = gen(lambda: DiffusionGenerator(
             args.diffusion, guidance=lam, window=window, self_penetration=float(d.get("self_ablation", 1.0))))
         ablations["guided, whole window"] = gen(lambda: DiffusionGenerator(args.diffusion, guidance=lam))
-    if args.linear:
-        ablations["linear schedule, no guidance"] = gen(lambda: DiffusionGenerator(args.linear))
-        ablations["linear schedule, guided"] = gen(lambda: DiffusionGenerator(args.linear, guidance=lam,
-                                                                              window=window))
+        ablations["guided, appendix form (lambda = 1, clip 0.1)"] = gen(lambda: DiffusionGenerator(
+            args.diffusion, guidance=1.0, window=window, clip=0.1, form="appendix"))
+    if args.schedules:
+        for sched, path in zip(("cosine", "linear"), args.schedules):
+            ablations[f"{sched} schedule, same steps, no guidance"] = gen(lambda p=path: DiffusionGenerator(p))
+            ablations[f"{sched} schedule, same steps, guided"] = gen(lambda p=path: DiffusionGenerator(
+                p, guidance=lam, window=window))
     return {"rows": rows, "ablations": ablations}
 
 
@@ -124,7 +128,8 @@ def main() -> None:
     ap.add_argument("--train", required=True, help="the data-engine training grasps (for copy)")
     ap.add_argument("--diffusion", default=None, help="diffusion checkpoint (default: the shipped one)")
     ap.add_argument("--cvae", default=None, help="cVAE checkpoint (default: the shipped one)")
-    ap.add_argument("--linear", default=None, help="a diffusion checkpoint trained with the linear schedule")
+    ap.add_argument("--schedules", nargs=2, default=None, metavar=("COSINE", "LINEAR"),
+                    help="two diffusion checkpoints trained alike but for the schedule (cosine, linear)")
     ap.add_argument("--out", type=Path, default=Path("results/grasp_table"))
     ap.add_argument("--n-per-object", type=int, default=64)
     ap.add_argument("--splits", default="test,novel")

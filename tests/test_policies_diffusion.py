@@ -81,3 +81,16 @@ def test_the_same_seed_gives_the_same_samples_and_guidance_lowers_phi():
     assert phi(guided, None).mean() < phi(a, None).mean()
     loss = eps_loss(model, s, torch.zeros(8, 33), torch.Generator().manual_seed(0))
     assert loss.ndim == 0 and loss.item() > 0
+
+
+def test_the_appendix_form_shifts_by_the_clipped_scaled_gradient_whatever_the_variance():
+    from policies.diffusion import _guided_shift
+
+    x = torch.tensor([[0.0, 1.0, -3.0]])
+    phi = lambda x, t: (x ** 2).sum(-1)  # noqa: E731  grad = 2x
+    g = Guidance(phi, scale=0.1, clip=0.25, form="appendix")
+    for var in (torch.tensor([[1e-4]]), torch.tensor([[0.5]])):
+        assert torch.allclose(_guided_shift(g, x, None, var), torch.tensor([[0.0, -0.2, 0.25]]))
+    paper = Guidance(phi, scale=2.0, clip=1.0)  # -lambda var grad / max(1, |grad|)
+    grad = 2 * x
+    assert torch.allclose(_guided_shift(paper, x, None, torch.tensor([[0.5]])), -1.0 * grad / grad.norm())

@@ -76,6 +76,18 @@ def test_bad_checkpoints_fail_in_one_line(one_object, tmp_path):
                                                               n_points=256), steps=4, progress=False)
 
 
+def test_a_shipped_checkpoint_samples_like_the_trained_one_and_is_smaller(one_object, tmp_path):
+    from policies.generate import DiffusionGenerator
+
+    train(one_object, tmp_path / "m.pt", TINY, steps=20, batch=8, progress=False)
+    kept = checkpoint.ship(tmp_path / "m.pt", tmp_path / "s.pt", KIND)
+    assert "optimizer" not in kept and kept["command"] == checkpoint.load(tmp_path / "m.pt", KIND)["command"]
+    assert (tmp_path / "s.pt").stat().st_size < (tmp_path / "m.pt").stat().st_size
+    a = DiffusionGenerator(str(tmp_path / "m.pt")).generate("box_00", 4, seed=3)
+    b = DiffusionGenerator(str(tmp_path / "s.pt")).generate("box_00", 4, seed=3)
+    assert np.array_equal(a, b)
+
+
 def test_policies_use_only_the_public_api():
     from pathlib import Path
 

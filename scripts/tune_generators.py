@@ -1,0 +1,85 @@
+"""Choose the shipped generators' settings on training objects, never on test or novel.
+
+The diffusion model's guidance scale lambda and its window of guided steps, and the cVAE's
+test-time-adaptation steps, are picked on a fixed slice of the training objects (every
+``--every``-th of ``train``, fresh samples), scored under ``strict``. The pick is the setting
+with the highest success with penetration at most 3 mm (the README's headline number); ties
+go to the cheaper one. Results are kept under ``--out`` (a rerun resumes) and printed as a
+table; ``--write`` stores the picks in ``policies/checkpoints/defaults.json``.
+
+    python scripts/tune_generators.py --diffusion CKPT --cvae CKPT [--n-per-object 16] [--every 6] [--write]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from harness.api import evaluate_file, get_protocol, object_names
+
+LAMBDAS = (0.0, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0)
+WINDOWS = ((0, 10**9), (0, 20))
+TTA_STEPS = (0, 25, 100, 300)
+
+
+def main() -> None:
+    from policies.generate import CVAEGenerator, DiffusionGenerator, write_grasps
+    from policies.shipped import ROOT
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--diffusion", required=True)
+    ap.add_argument("--cvae", required=True)
+    ap.add_argument("--n-per-object", type=int, default=16)
+    ap.add_argument("--every", type=int, default=6)
+    ap.add_argument("--out", type=Path, default=Path("results/tune"))
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--write", action="store_true", help="store the picks in policies/checkpoints/defaults.json")
+    args = ap.parse_args()
+    objects = list(object_names("train"))[:: args.every]
+    args.out.mkdir(parents=True, exist_ok=True)
+
+    def score(tag: str, make) -> tuple[dict, dict]:
+        path = args.out / f"{tag}.npz"
+        rep_path = path.with_suffix(".json")
+        if not rep_path.exists():
+            rep_path.write_text(json.dumps(write_grasps(make(), objects, args.n_per_object, path, seed=1)) + "\n")
+        s_path = args.out / tag / "summary.json"
+        s = json.loads(s_path.read_text()) if s_path.exists() else evaluate_file(
+            path, args.out / tag, get_protocol("strict"), workers=args.workers, progress=False)
+        return s, json.loads(rep_path.read_text())
+
+    print(f"objects: {', '.join(objects)}; {args.n_per_object} samples each, strict\n")
+    print("| generator | setting | success | success, pen. ≤ 3 mm | pen. mean (mm) | samples/s |\n|---|---|---|---|---|---|")
+    best: dict[str, tuple] = {}
+    for lam in LAMBDAS:
+        for window in WINDOWS if lam > 0 else WINDOWS[:1]:
+            tag = f"diffusion_l{lam:g}_w{window[1] if window[1] < 10**9 else 'all'}"
+            s, rep = score(tag, lambda: DiffusionGenerator(args.diffusion, guidance=lam, window=window))
+            print(f"| diffusion | lambda {lam:g}, window {list(window) if window[1] < 10**9 else 'all'} | "
+                  f"{s['success_rate']:.3f} | {s['success_rate_pen_3mm']:.3f} | {s['penetration_mm_mean']:.2f} | "
+                  f"{rep['samples_per_s']:.1f} |", flush=True)
+            key = (s["success_rate_pen_3mm"], rep["samples_per_s"])
+            if lam > 0 and key > best.get("diffusion", ((-1, 0),))[0]:
+                best["diffusion"] = (key, {"guidance": lam, "window": list(window)})
+    for steps in TTA_STEPS:
+        s, rep = score(f"cvae_tta{steps}", lambda: CVAEGenerator(args.cvae, tta_steps=steps))
+        print(f"| cVAE | TTA {steps} steps | {s['success_rate']:.3f} | {s['success_rate_pen_3mm']:.3f} | "
+              f"{s['penetration_mm_mean']:.2f} | {rep['samples_per_s']:.1f} |", flush=True)
+        key = (s["success_rate_pen_3mm"], rep["samples_per_s"])
+        if steps > 0 and key > best.get("cvae", ((-1, 0),))[0]:
+            best["cvae"] = (key, {"tta_steps": steps})
+    picks = {k: v[1] for k, v in best.items()}
+    print("\npicks:", json.dumps(picks))
+    if args.write:
+        path = ROOT / "defaults.json"
+        current = json.loads(path.read_text()) if path.exists() else {}
+        for k, v in picks.items():
+            current.setdefault(k, {}).update(v, tuned_by=f"python scripts/tune_generators.py --diffusion {args.diffusion} "
+                                             f"--cvae {args.cvae} --n-per-object {args.n_per_object} --every {args.every}")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(current, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()

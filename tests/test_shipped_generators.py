@@ -1,0 +1,46 @@
+"""The checkpoints shipped in the repository: small, loadable with weights_only, documented."""
+
+import json
+
+import pytest
+import torch
+
+from policies import checkpoint
+from policies.shipped import FILES, ROOT, default_checkpoint, defaults
+
+pytestmark = pytest.mark.skipif(not all((ROOT / f).exists() for f in FILES.values()),
+                                reason="no shipped checkpoints in this checkout")
+
+
+def test_the_shipped_checkpoints_fit_the_budget_and_load_with_weights_only():
+    total = 0
+    for generator, kind in (("diffusion", "grasp-diffusion"), ("cvae", "grasp-cvae")):
+        path = default_checkpoint(generator)
+        total += (ROOT / FILES[generator]).stat().st_size
+        ck = torch.load(path, map_location="cpu", weights_only=True)
+        assert ck["kind"] == kind and ck["hand"] == "shadow"
+        assert ck["command"].startswith("python -m policies.train") and "optimizer" not in ck
+        assert ck["mean"].shape == (33,) and (ck["std"] > 0).all()
+        checkpoint.load(path, kind, "shadow")
+    assert total <= 15 * 2**20
+
+
+def test_the_tuned_settings_say_how_they_were_chosen():
+    d = defaults()
+    assert d["diffusion"]["guidance"] > 0 and "tune_generators.py" in d["diffusion"]["tuned_by"]
+    assert d["cvae"]["tta_steps"] > 0
+    json.dumps(d)
+
+
+def test_the_shipped_diffusion_model_samples_valid_deterministic_grasps():
+    from harness.api import hand_description
+    from policies.generate import DiffusionGenerator
+
+    gen = DiffusionGenerator(default_checkpoint("diffusion"), guidance=defaults()["diffusion"]["guidance"],
+                             ddim_steps=10)
+    a, b = gen.generate("box_04", 4, seed=5), gen.generate("box_04", 4, seed=5)
+    assert (a == b).all() and a.shape == (4, 33)
+    lo, hi = hand_description("shadow").joint_limits.T
+    assert ((a[:, 9:] >= lo - 1e-6) & (a[:, 9:] <= hi + 1e-6)).all()
+    R = torch.as_tensor(a[:, 3:9]).view(4, 2, 3)
+    assert torch.allclose(R @ R.transpose(1, 2), torch.eye(2, dtype=R.dtype).expand(4, 2, 2), atol=1e-5)
