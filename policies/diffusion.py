@@ -122,15 +122,24 @@ def _guided_shift(g: Guidance, x: torch.Tensor, t: torch.Tensor, var: torch.Tens
     return -g.scale * var * grad
 
 
+Bounds = tuple[torch.Tensor, torch.Tensor]  # (D,) lower and upper bounds of x_0
+
+
+def _clip(x0: torch.Tensor, bounds: Bounds | None) -> torch.Tensor:
+    return x0 if bounds is None else torch.maximum(torch.minimum(x0, bounds[1]), bounds[0])
+
+
 @torch.no_grad()
 def sample_ddpm(model: EpsModel, sched: Schedule, shape: tuple[int, int], generator: torch.Generator,
-                guidance: Guidance | None = None, dtype: torch.dtype = torch.float32) -> torch.Tensor:
-    """Ancestral sampling from N(0, I) over all T steps."""
+                guidance: Guidance | None = None, dtype: torch.dtype = torch.float32,
+                x0_bounds: Bounds | None = None) -> torch.Tensor:
+    """Ancestral sampling from N(0, I) over all T steps; ``x0_bounds`` clips each step's
+    estimate of x_0 (Ho et al.'s clipping of the denoised sample, to a box)."""
     x = torch.randn(shape, generator=generator, dtype=dtype)
     for step in reversed(range(sched.T)):
         t = torch.full((shape[0],), step, dtype=torch.long)
         eps = model(x, t)
-        mean, var = sched.posterior(x, sched.x0_from_eps(x, t, eps), t)
+        mean, var = sched.posterior(x, _clip(sched.x0_from_eps(x, t, eps), x0_bounds), t)
         if guidance is not None and guidance.window[0] <= step < guidance.window[1]:
             mean = mean + _guided_shift(guidance, mean, t, var)
         x = mean + (var.sqrt() * torch.randn(shape, generator=generator, dtype=dtype) if step > 0 else 0.0)
@@ -139,8 +148,10 @@ def sample_ddpm(model: EpsModel, sched: Schedule, shape: tuple[int, int], genera
 
 @torch.no_grad()
 def sample_ddim(model: EpsModel, sched: Schedule, shape: tuple[int, int], generator: torch.Generator,
-                steps: int = 10, guidance: Guidance | None = None, dtype: torch.dtype = torch.float32) -> torch.Tensor:
-    """Deterministic DDIM (eta = 0) on ``steps`` evenly spaced timesteps."""
+                steps: int = 10, guidance: Guidance | None = None, dtype: torch.dtype = torch.float32,
+                x0_bounds: Bounds | None = None) -> torch.Tensor:
+    """Deterministic DDIM (eta = 0) on ``steps`` evenly spaced timesteps; a clipped x_0
+    estimate gives the step its eps back, eps = (x_t - sqrt(abar_t) x_0) / sqrt(1 - abar_t)."""
     grid = torch.linspace(sched.T - 1, 0, steps).round().long().unique_consecutive().tolist()
     x = torch.randn(shape, generator=generator, dtype=dtype)
     abar = sched.abar.to(dtype)
@@ -148,6 +159,9 @@ def sample_ddim(model: EpsModel, sched: Schedule, shape: tuple[int, int], genera
         t = torch.full((shape[0],), step, dtype=torch.long)
         eps = model(x, t)
         x0 = sched.x0_from_eps(x, t, eps)
+        if x0_bounds is not None:
+            x0 = _clip(x0, x0_bounds)
+            eps = (x - abar[step].sqrt() * x0) / (1 - abar[step]).sqrt()
         if guidance is not None and guidance.window[0] <= step < guidance.window[1]:
             var = (1 - abar[step]).expand(shape[0], 1)
             x0 = x0 + _guided_shift(guidance, x0, t, var)

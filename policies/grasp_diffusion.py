@@ -4,7 +4,10 @@ A grasp vector g (33-D for the Shadow Hand: translation, rot6d, 24 joints, in th
 frame) is normalised per dimension with the training set's mean and standard deviation,
 x = (g - mu) / sigma, and the model learns eps-prediction on x given the object's tokens.
 
-Sampling maps x back through g = mu + sigma x, then, as the documented output map:
+Each reverse step clips its estimate of x_0 to the box of valid grasps (``x0_bounds``): with
+T = 100 the cosine schedule's abar_T is 2.4e-7, so at the first step x_0 = (x_T - sqrt(1 - abar)
+eps) / sqrt(abar) magnifies the model's error in eps 2,000 times, and unclipped the samples
+diverge. Sampling maps x back through g = mu + sigma x, then, as the documented output map:
     rot6d   orthonormalised (Gram-Schmidt of its two columns), as the grasp contract requires;
     joints  clamped to the hand's joint limits.
 Nothing else is changed; a sample can still penetrate or miss the object.
@@ -21,6 +24,9 @@ from torch import nn
 from policies.diffusion import Guidance, eps_loss, make_schedule, sample_ddim, sample_ddpm
 from policies.kinematics import rot6d_to_matrix
 from policies.networks import ObjectEncoder, PoseDenoiser
+
+
+MAX_REACH_M = 0.5  # no grasp root lies farther from the object's origin
 
 
 @dataclass(frozen=True)
@@ -86,14 +92,22 @@ class GraspDiffusion(nn.Module):
         joints = torch.minimum(torch.maximum(g[:, 9:], self.limits[:, 0]), self.limits[:, 1])
         return torch.cat([g[:, :3], R[..., 0], R[..., 1], joints], 1)
 
+    def x0_bounds(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The box of valid grasps, normalised: translation within ``MAX_REACH_M`` of the object's
+        origin, rot6d entries in [-1, 1], joints within their limits."""
+        lo = torch.cat([torch.full((3,), -MAX_REACH_M), torch.full((6,), -1.0), self.limits[:, 0]])
+        hi = torch.cat([torch.full((3,), MAX_REACH_M), torch.full((6,), 1.0), self.limits[:, 1]])
+        return self.normalise(lo), self.normalise(hi)
+
     @torch.no_grad()
     def sample(self, cloud: torch.Tensor, n: int, generator: torch.Generator, ddim_steps: int | None = None,
                guidance: Guidance | None = None) -> torch.Tensor:
         """``n`` grasp vectors (n, D) for one object cloud (N, 6)."""
         context = self.tokens(cloud[None].float()).expand(n, -1, -1)
         model = lambda x, t: self.eps(x, t, context)  # noqa: E731
+        bounds = self.x0_bounds()
         if ddim_steps:
-            x = sample_ddim(model, self.schedule, (n, self.dim), generator, ddim_steps, guidance)
+            x = sample_ddim(model, self.schedule, (n, self.dim), generator, ddim_steps, guidance, x0_bounds=bounds)
         else:
-            x = sample_ddpm(model, self.schedule, (n, self.dim), generator, guidance)
+            x = sample_ddpm(model, self.schedule, (n, self.dim), generator, guidance, x0_bounds=bounds)
         return self.output_map(self.denormalise(x))

@@ -1,8 +1,14 @@
 """The checkpoints shipped in ``policies/checkpoints/`` and their tuned settings.
 
 ``defaults.json`` beside them records, for each generator, its checkpoint file and the
-settings chosen on held-out objects (the diffusion model's guidance scale), with the
-commands that made them.
+settings chosen by ``scripts/tune_generators.py`` on a slice of the training objects (the
+diffusion model's guidance scale and window, the cVAE's adaptation steps), with the commands
+that made them.
+
+The factories ``diffusion``, ``diffusion_no_guidance``, ``cvae`` and ``cvae_tta`` return the
+shipped generators as TensorDict modules for ``GraspEnv``:
+
+    harness grasp-eval --policy policies.shipped:diffusion --objects test --n-per-object 64 --out R
 """
 
 from __future__ import annotations
@@ -27,3 +33,31 @@ def default_checkpoint(generator: str) -> str:
         raise CheckpointError(f"no {generator} checkpoint is shipped yet ({path}); train one with "
                               "python -m policies.train and pass --checkpoint")
     return str(path)
+
+
+def diffusion():
+    """The shipped diffusion generator, guided at its tuned settings, as a GraspEnv module."""
+    from policies.generate import DiffusionGenerator, GeneratorModule
+
+    d = defaults().get("diffusion", {})
+    return GeneratorModule(DiffusionGenerator(default_checkpoint("diffusion"), guidance=float(d.get("guidance", 0.0)),
+                                              window=tuple(d.get("window", (0, 10**9)))))
+
+
+def diffusion_no_guidance():
+    from policies.generate import DiffusionGenerator, GeneratorModule
+
+    return GeneratorModule(DiffusionGenerator(default_checkpoint("diffusion")))
+
+
+def cvae():
+    from policies.generate import CVAEGenerator, GeneratorModule
+
+    return GeneratorModule(CVAEGenerator(default_checkpoint("cvae")))
+
+
+def cvae_tta():
+    from policies.generate import CVAEGenerator, GeneratorModule
+
+    steps = int(defaults().get("cvae", {}).get("tta_steps", 0))
+    return GeneratorModule(CVAEGenerator(default_checkpoint("cvae"), tta_steps=steps))

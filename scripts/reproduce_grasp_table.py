@@ -5,8 +5,8 @@ optimisation guidance (the shipped checkpoints and their tuned settings, ``polic
 ``copy`` (the nearest training object's grasps, unchanged) and the data engine itself. Each
 row samples 64 grasps per object on ``test`` and on ``novel`` and is scored under ``strict``
 (the default), ``scenediffuser`` and ``dexgraspbench``. Columns: success among the grasps
-within 1, 2 and 3 sigma of the training joints and over all, success with penetration at most
-the cap (10 mm) and at most 3 mm, mean penetration (over all and over successes), diversity,
+within 1, 2 and 3 sigma of the training grasps' joints (``--train``'s stats file) and over
+all, success with penetration at most the cap (10 mm) and at most 3 mm, mean penetration (over all and over successes), diversity,
 and samples/s on this CPU.
 
     python scripts/reproduce_grasp_table.py --train data/train400.npz [--out results/grasp_table]
@@ -46,11 +46,11 @@ def _generate(name: str, make, objects: list[str], n: int, path: Path, seed: int
     return rep
 
 
-def _score(path: Path, out: Path, preset: str, workers: int) -> dict:
+def _score(path: Path, out: Path, preset: str, workers: int, stats: Path) -> dict:
     done = out / "summary.json"
     if done.exists():
         return json.loads(done.read_text())
-    return evaluate_file(path, out, get_protocol(preset), workers=workers, progress=False)
+    return evaluate_file(path, out, get_protocol(preset), workers=workers, stats=stats, progress=False)
 
 
 def _makers(args, defaults: dict) -> dict:
@@ -143,6 +143,9 @@ def main() -> None:
     args.cvae = args.cvae or default_checkpoint("cvae")
     args.out.mkdir(parents=True, exist_ok=True)
     makers = _makers(args, defaults())
+    stats = Path(args.train).with_suffix(".stats.json")  # sigma levels: the models' own training grasps
+    if not stats.exists():
+        raise SystemExit(f"reproduce_grasp_table: {stats} is missing (grasp-synth writes it beside --train)")
     wanted = set(args.rows.split(",")) if args.rows else None
     presets = args.presets.split(",")
     lines, ablation_lines = [], []
@@ -154,14 +157,14 @@ def main() -> None:
             slug = f"{split}_{name.replace(' ', '_').replace(',', '').replace('+', 'plus')}"
             rep = _generate(name, make, objects, args.n_per_object, args.out / f"{slug}.npz", args.seed)
             for preset in presets:
-                s = _score(args.out / f"{slug}.npz", args.out / f"{slug}_{preset}", preset, args.workers)
+                s = _score(args.out / f"{slug}.npz", args.out / f"{slug}_{preset}", preset, args.workers, stats)
                 lines.append(_line(split, name, preset, s, rep))
                 print(lines[-1], flush=True)
     for name, make in makers["ablations"].items():
         slug = "ablation_test_" + "".join(ch if ch.isalnum() else "_" for ch in name)
         rep = _generate(name, make, list(object_names("test")), args.n_per_object, args.out / f"{slug}.npz",
                         args.seed)
-        s = _score(args.out / f"{slug}.npz", args.out / f"{slug}_strict", "strict", args.workers)
+        s = _score(args.out / f"{slug}.npz", args.out / f"{slug}_strict", "strict", args.workers, stats)
         ablation_lines.append(_line("test", name, "strict", s, rep))
         print(ablation_lines[-1], flush=True)
     text = HEADER + "\n" + "\n".join(lines) + "\n"

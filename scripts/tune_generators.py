@@ -1,13 +1,14 @@
 """Choose the shipped generators' settings on training objects, never on test or novel.
 
-The diffusion model's guidance scale lambda and its window of guided steps, and the cVAE's
-test-time-adaptation steps, are picked on a fixed slice of the training objects (every
+The diffusion model's guidance scale lambda and its window of guided steps, the cVAE
+checkpoint (of a sweep of its KL weight beta, by plain success) and its test-time-adaptation
+steps, are picked on a fixed slice of the training objects (every
 ``--every``-th of ``train``, fresh samples), scored under ``strict``. The pick is the setting
-with the highest success with penetration at most 3 mm (the README's headline number); ties
-go to the cheaper one. Results are kept under ``--out`` (a rerun resumes) and printed as a
+with the highest success with penetration at most 3 mm (the README's headline number), then
+the highest success, then the fastest. Results are kept under ``--out`` (a rerun resumes) and printed as a
 table; ``--write`` stores the picks in ``policies/checkpoints/defaults.json``.
 
-    python scripts/tune_generators.py --diffusion CKPT --cvae CKPT [--n-per-object 16] [--every 6] [--write]
+    python scripts/tune_generators.py --diffusion CKPT --cvae CKPT [CKPT ...] [--n-per-object 16] [--every 6] [--write]
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from pathlib import Path
 
 from harness.api import evaluate_file, get_protocol, object_names
 
-LAMBDAS = (0.0, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0)
+LAMBDAS = (0.0, 1.0, 10.0, 30.0, 100.0, 300.0)
 WINDOWS = ((0, 10**9), (0, 20))
 TTA_STEPS = (0, 25, 100, 300)
 
@@ -29,7 +30,7 @@ def main() -> None:
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--diffusion", required=True)
-    ap.add_argument("--cvae", required=True)
+    ap.add_argument("--cvae", required=True, nargs="+", help="one or more cVAE checkpoints (e.g. a beta sweep)")
     ap.add_argument("--n-per-object", type=int, default=16)
     ap.add_argument("--every", type=int, default=6)
     ap.add_argument("--out", type=Path, default=Path("results/tune"))
@@ -59,16 +60,21 @@ def main() -> None:
             print(f"| diffusion | lambda {lam:g}, window {list(window) if window[1] < 10**9 else 'all'} | "
                   f"{s['success_rate']:.3f} | {s['success_rate_pen_3mm']:.3f} | {s['penetration_mm_mean']:.2f} | "
                   f"{rep['samples_per_s']:.1f} |", flush=True)
-            key = (s["success_rate_pen_3mm"], rep["samples_per_s"])
-            if lam > 0 and key > best.get("diffusion", ((-1, 0),))[0]:
+            key = (s["success_rate_pen_3mm"], s["success_rate"], rep["samples_per_s"])
+            if lam > 0 and key > best.get("diffusion", ((-1, 0, 0),))[0]:
                 best["diffusion"] = (key, {"guidance": lam, "window": list(window)})
-    for steps in TTA_STEPS:
-        s, rep = score(f"cvae_tta{steps}", lambda: CVAEGenerator(args.cvae, tta_steps=steps))
-        print(f"| cVAE | TTA {steps} steps | {s['success_rate']:.3f} | {s['success_rate_pen_3mm']:.3f} | "
-              f"{s['penetration_mm_mean']:.2f} | {rep['samples_per_s']:.1f} |", flush=True)
-        key = (s["success_rate_pen_3mm"], rep["samples_per_s"])
-        if steps > 0 and key > best.get("cvae", ((-1, 0),))[0]:
-            best["cvae"] = (key, {"tta_steps": steps})
+    cvae_keys: dict[tuple[str, int], tuple] = {}
+    for ck in args.cvae:
+        for steps in TTA_STEPS:
+            s, rep = score(f"cvae_{Path(ck).stem}_tta{steps}", lambda: CVAEGenerator(ck, tta_steps=steps))
+            print(f"| cVAE {Path(ck).name} | TTA {steps} steps | {s['success_rate']:.3f} | "
+                  f"{s['success_rate_pen_3mm']:.3f} | {s['penetration_mm_mean']:.2f} | {rep['samples_per_s']:.1f} |",
+                  flush=True)
+            cvae_keys[ck, steps] = (s["success_rate_pen_3mm"], s["success_rate"], rep["samples_per_s"])
+    # the checkpoint: the best plain cVAE (success at 3 mm, then success); then its best TTA steps
+    ck = max(args.cvae, key=lambda c: cvae_keys[c, 0])
+    steps = max(TTA_STEPS[1:], key=lambda n: cvae_keys[ck, n])
+    best["cvae"] = (cvae_keys[ck, steps], {"tta_steps": steps, "chosen_checkpoint": ck})
     picks = {k: v[1] for k, v in best.items()}
     print("\npicks:", json.dumps(picks))
     if args.write:
@@ -76,7 +82,7 @@ def main() -> None:
         current = json.loads(path.read_text()) if path.exists() else {}
         for k, v in picks.items():
             current.setdefault(k, {}).update(v, tuned_by=f"python scripts/tune_generators.py --diffusion {args.diffusion} "
-                                             f"--cvae {args.cvae} --n-per-object {args.n_per_object} --every {args.every}")
+                                             f"--cvae {' '.join(args.cvae)} --n-per-object {args.n_per_object} --every {args.every}")
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(current, indent=1) + "\n")
 

@@ -94,3 +94,14 @@ def test_the_appendix_form_shifts_by_the_clipped_scaled_gradient_whatever_the_va
     paper = Guidance(phi, scale=2.0, clip=1.0)  # -lambda var grad / max(1, |grad|)
     grad = 2 * x
     assert torch.allclose(_guided_shift(paper, x, None, torch.tensor([[0.5]])), -1.0 * grad / grad.norm())
+
+
+def test_clipping_the_x0_estimate_keeps_a_poor_model_inside_the_box():
+    s = make_schedule("cosine")  # abar_T = 2.4e-7: x_0 from a wrong eps is 2,000 times too large
+    poor = lambda x, t: torch.zeros_like(x)  # noqa: E731
+    box = (torch.full((33,), -1.0), torch.full((33,), 1.0))
+    free = sample_ddpm(poor, s, (8, 33), torch.Generator().manual_seed(0))
+    clipped = sample_ddpm(poor, s, (8, 33), torch.Generator().manual_seed(0), x0_bounds=box)
+    assert free.abs().max() > 10 and clipped.abs().max() <= 1.0
+    ddim = sample_ddim(poor, s, (8, 33), torch.Generator().manual_seed(0), steps=10, x0_bounds=box)
+    assert ddim.abs().max() <= 1.0

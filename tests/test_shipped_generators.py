@@ -44,3 +44,13 @@ def test_the_shipped_diffusion_model_samples_valid_deterministic_grasps():
     assert ((a[:, 9:] >= lo - 1e-6) & (a[:, 9:] <= hi + 1e-6)).all()
     R = torch.as_tensor(a[:, 3:9]).view(4, 2, 3)
     assert torch.allclose(R @ R.transpose(1, 2), torch.eye(2, dtype=R.dtype).expand(4, 2, 2), atol=1e-5)
+
+
+def test_the_shipped_factories_score_through_grasp_eval(tmp_path):
+    from harness.cli import main
+
+    out = tmp_path / "ev"
+    assert main(["grasp-eval", "--policy", "policies.shipped:cvae", "--objects", "box_04", "--n-per-object", "2",
+                 "--out", str(out), "--quiet"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["n_grasps"] == 2 and s["n_invalid"] == 0
