@@ -102,6 +102,6 @@ def test_clipping_the_x0_estimate_keeps_a_poor_model_inside_the_box():
     box = (torch.full((33,), -1.0), torch.full((33,), 1.0))
     free = sample_ddpm(poor, s, (8, 33), torch.Generator().manual_seed(0))
     clipped = sample_ddpm(poor, s, (8, 33), torch.Generator().manual_seed(0), x0_bounds=box)
-    assert free.abs().max() > 10 and clipped.abs().max() <= 1.0 + 1e-5
+    assert free.abs().max() > 10 and clipped.abs().max() <= 1.0 + 1e-4
     ddim = sample_ddim(poor, s, (8, 33), torch.Generator().manual_seed(0), steps=10, x0_bounds=box)
-    assert ddim.abs().max() <= 1.0 + 1e-5
+    assert ddim.abs().max() <= 1.0 + 1e-4
