@@ -97,7 +97,8 @@ class Guidance:
     ``form="variance"`` (the paper's equation): -lambda var_t clip_norm(grad phi), the gradient's
     norm capped per sample at ``clip``. ``form="appendix"`` (the appendix's "scale divided by
     Sigma", as the authors' code does it): -clip_value(lambda grad phi), each entry clipped
-    to [-clip, clip], whatever the step's variance.
+    to [-clip, clip], whatever the step's variance. ``mask`` limits the dimensions it moves
+    (the authors' code moves the finger joints only, not the root pose or the wrist).
     """
 
     phi: Guide
@@ -105,12 +106,15 @@ class Guidance:
     window: tuple[int, int] = (0, 10**9)  # guided steps: t in [lo, hi)
     clip: float | None = 1.0  # per-sample gradient norm cap, or per-entry cap (None: no clipping)
     form: str = "variance"
+    mask: torch.Tensor | None = None  # (D,) 1 where guidance may move x, 0 where not (None: everywhere)
 
 
 def _guided_shift(g: Guidance, x: torch.Tensor, t: torch.Tensor, var: torch.Tensor) -> torch.Tensor:
     with torch.enable_grad():
         x = x.detach().requires_grad_(True)
         grad, = torch.autograd.grad(g.phi(x, t).sum(), x)
+    if g.mask is not None:
+        grad = grad * g.mask.to(grad.dtype)
     if g.form == "appendix":
         shift = g.scale * grad
         return -(shift.clamp(-g.clip, g.clip) if g.clip is not None else shift)

@@ -29,19 +29,26 @@ from policies.kinematics import HandKinematics
 from policies.train import KIND, build
 
 
+GUIDED_DIMS = ("all", "fingers")
+
+
 class DiffusionGenerator:
     def __init__(self, ckpt: str, guidance: float = 0.0, ddim_steps: int | None = None, clip: float | None = 1.0,
                  window: tuple[int, int] = (0, 10**9), hand: str | None = None, attraction: float = 0.0,
-                 self_penetration: float = 0.0, guide_points: int = 1024, form: str = "variance"):
+                 self_penetration: float = 0.0, guide_points: int = 1024, form: str = "variance",
+                 dims: str = "all"):
         ck = checkpoint.load(ckpt, KIND, hand)
         self.model, self.hand = build(ck), ck["hand"]
         self.guidance, self.ddim_steps, self.clip, self.window = guidance, ddim_steps, clip, window
         self.attraction, self.self_penetration, self.form = attraction, self_penetration, form
+        if dims not in GUIDED_DIMS:
+            raise ValueError(f"guided dims {dims!r}: use {' or '.join(GUIDED_DIMS)}")
+        self.dims = dims
         self.fk = HandKinematics(hand_description(self.hand, guide_points)) if guidance > 0 else None
         self._self = SelfPenetration(self.fk) if guidance > 0 and self_penetration > 0 else None
         self.source = {"checkpoint": str(ckpt), "guidance": guidance, "ddim_steps": ddim_steps, "window": list(window),
                        "attraction": attraction, "self_penetration": self_penetration,
-                       "guide_points": guide_points, "form": form, "clip": clip}
+                       "guide_points": guide_points, "form": form, "clip": clip, "dims": dims}
 
     def _guidance(self, obj, cloud: torch.Tensor) -> Guidance | None:
         if self.guidance <= 0:
@@ -53,7 +60,11 @@ class DiffusionGenerator:
         def phi(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
             return cost(m.output_map(m.denormalise(x)).double()).to(x.dtype)
 
-        return Guidance(phi, self.guidance, self.window, self.clip, self.form)
+        mask = None
+        if self.dims == "fingers":  # the joints below the wrist: not the root pose, not the wrist's two
+            mask = torch.zeros(m.dim)
+            mask[9 + 2:] = 1.0
+        return Guidance(phi, self.guidance, self.window, self.clip, self.form, mask)
 
     def generate(self, obj_ref: str, n: int, seed: int = 0, scale: float = 1.0) -> np.ndarray:
         """``n`` grasp vectors (n, D) for the object, in its frame."""

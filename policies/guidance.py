@@ -44,7 +44,7 @@ class ObjectDepth(torch.nn.Module):
             planes = None
             if part.kind == "mesh":
                 n, d = part.halfspaces()
-                planes = (torch.as_tensor(n, dtype=dtype), torch.as_tensor(d, dtype=dtype))
+                planes = (torch.tensor(np.array(n), dtype=dtype), torch.tensor(np.array(d), dtype=dtype))
             self.parts.append((part.kind, R, pos, size, planes))
 
     def forward(self, p: torch.Tensor) -> torch.Tensor:

@@ -1,6 +1,7 @@
 """Choose the shipped generators' settings on training objects, never on test or novel.
 
-The diffusion model's guidance scale lambda and its window of guided steps, the cVAE
+The diffusion model's guidance (scale lambda, window of guided steps, form, the dimensions
+it moves, the attraction term; ``DIFFUSION_GRID``), the cVAE
 checkpoint (of a sweep of its KL weight beta, by plain success) and its test-time-adaptation
 steps, are picked on a fixed slice of the training objects (every
 ``--every``-th of ``train``, fresh samples), scored under ``strict``. The pick is the setting
@@ -8,7 +9,7 @@ with the highest success with penetration at most 3 mm (the README's headline nu
 the highest success, then the fastest. Results are kept under ``--out`` (a rerun resumes) and printed as a
 table; ``--write`` stores the picks in ``policies/checkpoints/defaults.json``.
 
-    python scripts/tune_generators.py --diffusion CKPT --cvae CKPT [CKPT ...] [--n-per-object 16] [--every 6] [--write]
+    python scripts/tune_generators.py [--only diffusion|cvae] --diffusion CKPT --cvae CKPT [CKPT ...] [--n-per-object 16] [--every 6] [--write]
 """
 
 from __future__ import annotations
@@ -19,8 +20,19 @@ from pathlib import Path
 
 from harness.api import evaluate_file, get_protocol, object_names
 
-LAMBDAS = (0.0, 1.0, 10.0, 30.0, 100.0, 300.0)
-WINDOWS = ((0, 10**9), (0, 20))
+ALL_STEPS = (0, 10**9)
+DIFFUSION_GRID = [  # (tag, label, DiffusionGenerator settings)
+    *[(f"diffusion_l{lam:g}_w{'all' if w == ALL_STEPS else w[1]}",
+       f"lambda {lam:g}, all dims, window {'all' if w == ALL_STEPS else list(w)}",
+       {"guidance": lam, "window": w}) for lam in (0.0, 1.0, 10.0, 30.0, 100.0, 300.0)
+      for w in ((ALL_STEPS, (0, 20)) if lam > 0 else (ALL_STEPS,))],
+    ("diffusion_v1000_fingers_w20", "lambda 1000, fingers, window [0, 20]",
+     {"guidance": 1000.0, "window": (0, 20), "dims": "fingers"}),
+    *[(f"diffusion_app{lam:g}_c{clip:g}_fingers{'_at' + str(at) if at else ''}",
+       f"appendix form, lambda {lam:g}, clip {clip:g}, fingers" + (f", attraction {at}" if at else ""),
+       {"guidance": lam, "clip": clip, "form": "appendix", "dims": "fingers", "attraction": float(at)})
+      for lam, clip, at in ((1.0, 0.1, 0), (10.0, 0.1, 0), (10.0, 0.3, 0), (10.0, 0.1, 1))],
+]
 TTA_STEPS = (0, 25, 100, 300)
 
 
@@ -29,12 +41,13 @@ def main() -> None:
     from policies.shipped import ROOT
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--diffusion", required=True)
-    ap.add_argument("--cvae", required=True, nargs="+", help="one or more cVAE checkpoints (e.g. a beta sweep)")
+    ap.add_argument("--diffusion", default=None)
+    ap.add_argument("--cvae", default=None, nargs="+", help="one or more cVAE checkpoints (e.g. a beta sweep)")
     ap.add_argument("--n-per-object", type=int, default=16)
     ap.add_argument("--every", type=int, default=6)
     ap.add_argument("--out", type=Path, default=Path("results/tune"))
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--only", choices=["diffusion", "cvae"], default=None, help="tune one generator only")
     ap.add_argument("--write", action="store_true", help="store the picks in policies/checkpoints/defaults.json")
     args = ap.parse_args()
     objects = list(object_names("train"))[:: args.every]
@@ -53,36 +66,34 @@ def main() -> None:
     print(f"objects: {', '.join(objects)}; {args.n_per_object} samples each, strict\n")
     print("| generator | setting | success | success, pen. ≤ 3 mm | pen. mean (mm) | samples/s |\n|---|---|---|---|---|---|")
     best: dict[str, tuple] = {}
-    for lam in LAMBDAS:
-        for window in WINDOWS if lam > 0 else WINDOWS[:1]:
-            tag = f"diffusion_l{lam:g}_w{window[1] if window[1] < 10**9 else 'all'}"
-            s, rep = score(tag, lambda: DiffusionGenerator(args.diffusion, guidance=lam, window=window))
-            print(f"| diffusion | lambda {lam:g}, window {list(window) if window[1] < 10**9 else 'all'} | "
-                  f"{s['success_rate']:.3f} | {s['success_rate_pen_3mm']:.3f} | {s['penetration_mm_mean']:.2f} | "
-                  f"{rep['samples_per_s']:.1f} |", flush=True)
-            key = (s["success_rate_pen_3mm"], s["success_rate"], rep["samples_per_s"])
-            if lam > 0 and key > best.get("diffusion", ((-1, 0, 0),))[0]:
-                best["diffusion"] = (key, {"guidance": lam, "window": list(window)})
+    for tag, label, kw in DIFFUSION_GRID if args.only != "cvae" else ():
+        s, rep = score(tag, lambda: DiffusionGenerator(args.diffusion, **kw))
+        print(f"| diffusion | {label} | {s['success_rate']:.3f} | {s['success_rate_pen_3mm']:.3f} | "
+              f"{s['penetration_mm_mean']:.2f} | {rep['samples_per_s']:.1f} |", flush=True)
+        key = (s["success_rate_pen_3mm"], s["success_rate"], rep["samples_per_s"])
+        if kw.get("guidance", 0) > 0 and key > best.get("diffusion", ((-1, 0, 0),))[0]:
+            best["diffusion"] = (key, {k: list(v) if isinstance(v, tuple) else v for k, v in kw.items()})
     cvae_keys: dict[tuple[str, int], tuple] = {}
-    for ck in args.cvae:
+    for ck in args.cvae if args.only != "diffusion" else ():
         for steps in TTA_STEPS:
             s, rep = score(f"cvae_{Path(ck).stem}_tta{steps}", lambda: CVAEGenerator(ck, tta_steps=steps))
             print(f"| cVAE {Path(ck).name} | TTA {steps} steps | {s['success_rate']:.3f} | "
                   f"{s['success_rate_pen_3mm']:.3f} | {s['penetration_mm_mean']:.2f} | {rep['samples_per_s']:.1f} |",
                   flush=True)
             cvae_keys[ck, steps] = (s["success_rate_pen_3mm"], s["success_rate"], rep["samples_per_s"])
-    # the checkpoint: the best plain cVAE (success at 3 mm, then success); then its best TTA steps
-    ck = max(args.cvae, key=lambda c: cvae_keys[c, 0])
-    steps = max(TTA_STEPS[1:], key=lambda n: cvae_keys[ck, n])
-    best["cvae"] = (cvae_keys[ck, steps], {"tta_steps": steps, "chosen_checkpoint": ck})
+    if cvae_keys:  # the checkpoint: the best plain cVAE (success at 3 mm, then success); then its best TTA steps
+        ck = max(args.cvae, key=lambda c: cvae_keys[c, 0])
+        steps = max(TTA_STEPS[1:], key=lambda n: cvae_keys[ck, n])
+        best["cvae"] = (cvae_keys[ck, steps], {"tta_steps": steps, "chosen_checkpoint": ck})
     picks = {k: v[1] for k, v in best.items()}
     print("\npicks:", json.dumps(picks))
     if args.write:
         path = ROOT / "defaults.json"
         current = json.loads(path.read_text()) if path.exists() else {}
         for k, v in picks.items():
-            current.setdefault(k, {}).update(v, tuned_by=f"python scripts/tune_generators.py --diffusion {args.diffusion} "
-                                             f"--cvae {' '.join(args.cvae)} --n-per-object {args.n_per_object} --every {args.every}")
+            which = f"--diffusion {args.diffusion}" if k == "diffusion" else f"--cvae {' '.join(args.cvae)}"
+            current.setdefault(k, {}).update(v, tuned_by=f"python scripts/tune_generators.py --only {k} {which} "
+                                             f"--n-per-object {args.n_per_object} --every {args.every}")
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(current, indent=1) + "\n")
 
