@@ -108,16 +108,16 @@ def cmd_grasp_gen(args) -> int:
     else:
         from policies.checkpoint import CheckpointError
         from policies.generate import CVAEGenerator, DiffusionGenerator, write_grasps
-        from policies.shipped import default_checkpoint, defaults
+        from policies.shipped import default_checkpoint, settings
 
-        shipped = defaults().get(args.generator, {})
         try:
             ckpt = args.checkpoint or default_checkpoint(args.generator)
             if args.generator == "diffusion":
-                lam = float(shipped.get("guidance", 0.0)) if args.guidance is None else args.guidance
-                gen = DiffusionGenerator(ckpt, guidance=lam, ddim_steps=args.steps if args.ddim else None,
-                                         window=tuple(shipped.get("window", (0, 10**9))),
-                                         attraction=args.attraction, self_penetration=args.self_penetration)
+                kw = settings("diffusion")  # the tuned guidance; the flags given override it
+                for flag in ("guidance", "attraction", "self_penetration"):
+                    if getattr(args, flag) is not None:
+                        kw[flag] = getattr(args, flag)
+                gen = DiffusionGenerator(ckpt, ddim_steps=args.steps if args.ddim else None, **kw)
             else:
                 gen = CVAEGenerator(ckpt, tta_steps=args.tta_steps)
         except CheckpointError as e:
@@ -289,10 +289,12 @@ def build_parser() -> argparse.ArgumentParser:
                     help="diffusion: the guidance scale lambda (default: the shipped model's tuned value; 0 turns it off)")
     gg.add_argument("--steps", type=int, default=10, help="with --ddim: the number of DDIM steps")
     gg.add_argument("--ddim", action="store_true", help="diffusion: sample with DDIM instead of all T DDPM steps")
-    gg.add_argument("--attraction", type=float, default=0.0,
-                    help="diffusion, guided: weight of the fingertip surface-attraction term (not in the paper)")
-    gg.add_argument("--self-penetration", type=float, default=0.0,
-                    help="diffusion, guided: weight of the hand self-penetration term (not in the paper)")
+    gg.add_argument("--attraction", type=float, default=None,
+                    help="diffusion, guided: weight of the fingertip surface-attraction term (not in the paper; "
+                         "default: the shipped setting)")
+    gg.add_argument("--self-penetration", type=float, default=None,
+                    help="diffusion, guided: weight of the hand self-penetration term (not in the paper; "
+                         "default: the shipped setting)")
     gg.add_argument("--tta-steps", type=int, default=0,
                     help="cvae: test-time adaptation steps on the penetration cost (0: the plain cVAE)")
     gg.add_argument("--train", default=None, help="copy: the training grasp file to copy from")

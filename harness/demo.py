@@ -29,16 +29,14 @@ def _generators() -> dict:
     """The shipped generators, by report name; none when no checkpoint is shipped."""
     from policies.checkpoint import CheckpointError
     from policies.generate import CVAEGenerator, DiffusionGenerator
-    from policies.shipped import default_checkpoint, defaults
+    from policies.shipped import default_checkpoint, settings
 
-    d = defaults().get("diffusion", {})
     try:
         diffusion, cvae = default_checkpoint("diffusion"), default_checkpoint("cvae")
     except CheckpointError:
         return {}
     return {
-        "diffusion_guided": lambda: DiffusionGenerator(diffusion, guidance=float(d.get("guidance", 0.0)),
-                                                       window=tuple(d.get("window", (0, 10**9)))),
+        "diffusion_guided": lambda: DiffusionGenerator(diffusion, **settings("diffusion")),
         "diffusion_no_guidance": lambda: DiffusionGenerator(diffusion),
         "cvae": lambda: CVAEGenerator(cvae),
     }

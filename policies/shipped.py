@@ -27,6 +27,17 @@ def defaults() -> dict:
     return json.loads(path.read_text()) if path.exists() else {}
 
 
+SETTINGS = {"diffusion": ("guidance", "window", "clip", "form", "dims", "attraction", "self_penetration"),
+            "cvae": ("tta_steps",)}
+
+
+def settings(generator: str) -> dict:
+    """The tuned keyword arguments of the generator's class (``DiffusionGenerator``,
+    ``CVAEGenerator``), from ``defaults.json``; empty when nothing is tuned."""
+    d = defaults().get(generator, {})
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items() if k in SETTINGS[generator]}
+
+
 def default_checkpoint(generator: str) -> str:
     path = ROOT / FILES[generator]
     if not path.exists():
@@ -39,9 +50,7 @@ def diffusion():
     """The shipped diffusion generator, guided at its tuned settings, as a GraspEnv module."""
     from policies.generate import DiffusionGenerator, GeneratorModule
 
-    d = defaults().get("diffusion", {})
-    return GeneratorModule(DiffusionGenerator(default_checkpoint("diffusion"), guidance=float(d.get("guidance", 0.0)),
-                                              window=tuple(d.get("window", (0, 10**9)))))
+    return GeneratorModule(DiffusionGenerator(default_checkpoint("diffusion"), **settings("diffusion")))
 
 
 def diffusion_no_guidance():
@@ -59,5 +68,4 @@ def cvae():
 def cvae_tta():
     from policies.generate import CVAEGenerator, GeneratorModule
 
-    steps = int(defaults().get("cvae", {}).get("tta_steps", 0))
-    return GeneratorModule(CVAEGenerator(default_checkpoint("cvae"), tta_steps=steps))
+    return GeneratorModule(CVAEGenerator(default_checkpoint("cvae"), **settings("cvae")))

@@ -13,11 +13,12 @@ and samples/s on this CPU.
         [--n-per-object 64] [--splits test,novel] [--presets strict,scenediffuser,dexgraspbench]
         [--ablations] [--schedules COSINE_CKPT LINEAR_CKPT]
 
-``--ablations`` adds, on ``test`` under ``strict``: the guidance scale lambda in
-{0.1, 0.5, 1, 10}, DDIM with 10 and 30 steps against the 100 DDPM steps, and the extra
-guidance terms (fingertip attraction, self-penetration), the whole window of steps guided, and
-the appendix's form of the step (mu + clip(lambda grad), no variance factor). ``--schedules`` adds two models
-trained alike for the same steps, with the cosine schedule and with the authors' linear one. Every file is kept under ``--out``: a rerun skips
+``--ablations`` adds, on ``test`` under ``strict``, changes to the tuned guided setting: the
+scale lambda in {0.1, 0.5, 1, 10}, DDIM with 10 and 30 steps against the 100 DDPM steps (and
+unguided), the extra guidance terms (fingertip attraction, self-penetration), guidance on all
+33 dimensions, and the paper's equation form of the step (mu + lambda var grad, norm-clipped).
+``--schedules`` adds two models trained alike for the same steps, with the cosine schedule and
+with the authors' linear one. Every file is kept under ``--out``: a rerun skips
 what is done, so a killed run resumes. The markdown tables go to ``OUT/table.md``.
 """
 
@@ -53,14 +54,15 @@ def _score(path: Path, out: Path, preset: str, workers: int, stats: Path) -> dic
     return evaluate_file(path, out, get_protocol(preset), workers=workers, stats=stats, progress=False)
 
 
-def _makers(args, defaults: dict) -> dict:
+def _makers(args) -> dict:
     from harness.grasp.copy import copy_grasps
     from harness.grasp.synth import synthesize
     from policies.generate import CVAEGenerator, DiffusionGenerator, write_grasps
 
-    d, c = defaults.get("diffusion", {}), defaults.get("cvae", {})
-    lam, window = float(d.get("guidance", 1.0)), tuple(d.get("window", (0, 10**9)))
-    tta = int(c.get("tta_steps", 100))
+    from policies.shipped import settings
+
+    tuned = settings("diffusion")
+    tta = settings("cvae")["tta_steps"]
 
     def gen(factory):
         return lambda objs, n, out, seed: write_grasps(factory(), objs, n, out, seed)
@@ -74,34 +76,38 @@ def _makers(args, defaults: dict) -> dict:
     rows = {
         "cVAE": gen(lambda: CVAEGenerator(args.cvae)),
         "cVAE + TTA": gen(lambda: CVAEGenerator(args.cvae, tta_steps=tta)),
-        "diffusion, no guidance": gen(lambda: DiffusionGenerator(args.diffusion)),
-        "diffusion, guided": gen(lambda: DiffusionGenerator(args.diffusion, guidance=lam, window=window)),
+        "diffusion (no guidance)": gen(lambda: DiffusionGenerator(args.diffusion)),
+        "diffusion (guided)": gen(lambda: DiffusionGenerator(args.diffusion, **tuned)),
         "copy": lambda objs, n, out, seed: copy_grasps(args.train, objs, n, out, seed) | {"n_grasps": n * len(objs)},
         "data engine": engine,
     }
     ablations = {}
+
+    def guided(**change):
+        kw = {**tuned, **change}
+        return gen(lambda: DiffusionGenerator(args.diffusion, **kw))
+
     if args.ablations:
         for x in (0.1, 0.5, 1.0, 10.0):
-            ablations[f"guided, lambda = {x:g}"] = gen(lambda x=x: DiffusionGenerator(args.diffusion, guidance=x,
-                                                                                     window=window))
+            ablations[f"guided, lambda = {x:g}"] = guided(guidance=x)
         for steps in (10, 30):
             ablations[f"no guidance, DDIM {steps} steps"] = gen(lambda s=steps: DiffusionGenerator(args.diffusion,
                                                                                                  ddim_steps=s))
-            ablations[f"guided, DDIM {steps} steps"] = gen(lambda s=steps: DiffusionGenerator(
-                args.diffusion, guidance=lam, window=window, ddim_steps=s))
-        ablations["guided + attraction"] = gen(lambda: DiffusionGenerator(
-            args.diffusion, guidance=lam, window=window, attraction=float(d.get("attraction_ablation", 1.0))))
-        ablations["guided + self-penetration"] = gen(lambda: DiffusionGenerator(
-            args.diffusion, guidance=lam, window=window, self_penetration=float(d.get("self_ablation", 1.0))))
-        ablations["guided, whole window"] = gen(lambda: DiffusionGenerator(args.diffusion, guidance=lam))
-        ablations["guided, appendix form (lambda = 1, clip 0.1)"] = gen(lambda: DiffusionGenerator(
-            args.diffusion, guidance=1.0, window=window, clip=0.1, form="appendix"))
+            ablations[f"guided, DDIM {steps} steps"] = guided(ddim_steps=steps)
+        ablations["guided + attraction 1"] = guided(attraction=1.0)
+        ablations["guided + self-penetration 1"] = guided(self_penetration=1.0)
+        ablations["guided, all 33 dims"] = guided(dims="all")
+        ablations["paper's equation form (lambda var grad, norm-clipped), lambda = 100, last 20 steps"] = gen(
+            lambda: DiffusionGenerator(args.diffusion, guidance=100.0, window=(0, 20)))
     if args.schedules:
         for sched, path in zip(("cosine", "linear"), args.schedules):
             ablations[f"{sched} schedule, same steps, no guidance"] = gen(lambda p=path: DiffusionGenerator(p))
-            ablations[f"{sched} schedule, same steps, guided"] = gen(lambda p=path: DiffusionGenerator(
-                p, guidance=lam, window=window))
+            ablations[f"{sched} schedule, same steps, guided"] = gen(lambda p=path: DiffusionGenerator(p, **tuned))
     return {"rows": rows, "ablations": ablations}
+
+
+def _slug(name: str) -> str:
+    return "".join(ch if ch.isalnum() else "_" for ch in name.replace("+", "plus")).strip("_")
 
 
 def _fmt(v, digits=3) -> str:
@@ -122,7 +128,7 @@ HEADER = ("| split | generator | preset | grasps | success σ | 2σ | 3σ | all 
 
 
 def main() -> None:
-    from policies.shipped import default_checkpoint, defaults
+    from policies.shipped import default_checkpoint
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--train", required=True, help="the data-engine training grasps (for copy)")
@@ -134,7 +140,7 @@ def main() -> None:
     ap.add_argument("--n-per-object", type=int, default=64)
     ap.add_argument("--splits", default="test,novel")
     ap.add_argument("--presets", default="strict,scenediffuser,dexgraspbench")
-    ap.add_argument("--rows", default=None, help="comma-separated row names to run (default: all)")
+    ap.add_argument("--rows", default=None, help="row names to run, separated by ';' (default: all)")
     ap.add_argument("--ablations", action="store_true")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
@@ -142,11 +148,14 @@ def main() -> None:
     args.diffusion = args.diffusion or default_checkpoint("diffusion")
     args.cvae = args.cvae or default_checkpoint("cvae")
     args.out.mkdir(parents=True, exist_ok=True)
-    makers = _makers(args, defaults())
+    makers = _makers(args)
     stats = Path(args.train).with_suffix(".stats.json")  # sigma levels: the models' own training grasps
     if not stats.exists():
         raise SystemExit(f"reproduce_grasp_table: {stats} is missing (grasp-synth writes it beside --train)")
-    wanted = set(args.rows.split(",")) if args.rows else None
+    wanted = {r.strip() for r in args.rows.split(";")} if args.rows else None
+    unknown = (wanted or set()) - set(makers["rows"])
+    if unknown:
+        raise SystemExit(f"reproduce_grasp_table: unknown --rows {sorted(unknown)}; rows are {list(makers['rows'])}")
     presets = args.presets.split(",")
     lines, ablation_lines = [], []
     for split in args.splits.split(","):
@@ -154,14 +163,14 @@ def main() -> None:
         for name, make in makers["rows"].items():
             if wanted and name not in wanted:
                 continue
-            slug = f"{split}_{name.replace(' ', '_').replace(',', '').replace('+', 'plus')}"
+            slug = f"{split}_{_slug(name)}"
             rep = _generate(name, make, objects, args.n_per_object, args.out / f"{slug}.npz", args.seed)
             for preset in presets:
                 s = _score(args.out / f"{slug}.npz", args.out / f"{slug}_{preset}", preset, args.workers, stats)
                 lines.append(_line(split, name, preset, s, rep))
                 print(lines[-1], flush=True)
     for name, make in makers["ablations"].items():
-        slug = "ablation_test_" + "".join(ch if ch.isalnum() else "_" for ch in name)
+        slug = "ablation_test_" + _slug(name)
         rep = _generate(name, make, list(object_names("test")), args.n_per_object, args.out / f"{slug}.npz",
                         args.seed)
         s = _score(args.out / f"{slug}.npz", args.out / f"{slug}_strict", "strict", args.workers, stats)

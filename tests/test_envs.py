@@ -257,6 +257,14 @@ def test_demo_writes_its_files(tmp_path):
     assert report["grasp"]["success_rate"] == 1.0
     html = (tmp_path / "demo" / "report.html").read_text()
     assert html.count("data:image/png;base64") >= 5
+    from policies.shipped import FILES, ROOT
+
+    if all((ROOT / f).exists() for f in FILES.values()):  # the shipped generators, in one comparison table
+        for name in ("diffusion_guided", "diffusion_no_guidance", "cvae"):
+            assert report[f"gen_{name}"]["n_grasps"] == 24
+        md = (tmp_path / "demo" / "report.md").read_text()
+        table = md[md.index("## Grasp sources compared"):].split("\n\n")[1]
+        assert all(f"| {d} |" in table for d in ("grasp", "gen_cvae", "gen_diffusion_guided", "gen_diffusion_no_guidance"))
 
 
 class FarAwayGrasps(TensorDictModuleBase):
