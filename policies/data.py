@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from tensordict import TensorDict
 
 from harness.api import load_grasp_file, resolve_object
 
@@ -44,10 +45,12 @@ class GraspData:
                    objects=objects, clouds=torch.stack([object_cloud(o, n_points, scales[o]) for o in objects]),
                    hand=gf.hand or "shadow", sha256=hashlib.sha256(Path(path).read_bytes()).hexdigest())
 
-    def batch(self, size: int, generator: torch.Generator, objects_per_batch: int = 8) -> tuple:
+    def batch(self, size: int, generator: torch.Generator,
+              objects_per_batch: int = 8) -> tuple[TensorDict, torch.Tensor, torch.Tensor]:
         """``objects_per_batch`` objects drawn uniformly, ``size // objects_per_batch`` of each one's
-        grasps: grasps (B, D), each one's row in the returned clouds (B,), those clouds
-        (K', P, 6) and their indices into ``objects`` (K',). Few objects per batch keep the
+        grasps: a TensorDict of batch size (B,) with ``grasp`` (B, D) and ``object_index`` (B,),
+        each grasp's row in ``clouds`` (K', P, 6), the batch's distinct objects, returned beside
+        it with their indices into ``objects`` (K',). Few objects per batch keep the
         encoder's share of a step small."""
         k = min(objects_per_batch, len(self.objects))
         chosen = torch.randperm(len(self.objects), generator=generator)[:k]
@@ -58,7 +61,8 @@ class GraspData:
             rows.append(pool[torch.randint(0, len(pool), (per,), generator=generator)])
         rows = torch.cat(rows)
         inverse = torch.arange(k).repeat_interleave(per)
-        return self.grasps[rows], inverse, self.clouds[chosen], chosen
+        return TensorDict({"grasp": self.grasps[rows], "object_index": inverse}, batch_size=[len(rows)]), \
+            self.clouds[chosen], chosen
 
     @property
     def rows_of(self) -> list[torch.Tensor]:

@@ -5,7 +5,7 @@
     python -m policies.train --kind grasp-cvae --data data/shadow_train.npz --out CKPT [--beta 0.01]
 
 Adam on the model's loss (eps-prediction for the diffusion model, the ELBO for the cVAE),
-batches of data-engine grasps, a few objects per batch, each encoded once. The checkpoint (``policies.checkpoint``) is written every
+TensorDict batches of data-engine grasps, a few objects per batch, each encoded once. The checkpoint (``policies.checkpoint``) is written every
 ``--save-every`` steps and at the end; running the same command again resumes from it (the
 same data and configuration, or it refuses). Losses go to ``OUT.log.csv``: step, loss,
 seconds. Training stops at ``--steps`` or after ``--minutes`` of wall clock, whichever
@@ -85,8 +85,8 @@ def train(data_path: str | Path, out: str | Path, config=DiffusionConfig(), step
             w.writerow(["step", "loss", "seconds"])
         model.train()
         while step < steps and time.perf_counter() - t0 < minutes * 60:
-            g, idx, clouds, chosen = data.batch(batch, gen, objects_per_batch)
-            loss = model.loss(g, idx, clouds, gen, [groups[k] for k in chosen.tolist()])
+            td, clouds, chosen = data.batch(batch, gen, objects_per_batch)
+            loss = model.loss(td["grasp"], td["object_index"], clouds, gen, [groups[k] for k in chosen.tolist()])
             opt.zero_grad()
             loss.backward()
             opt.step()
