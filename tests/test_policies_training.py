@@ -158,6 +158,9 @@ def test_the_generator_module_fills_a_batched_grasp_env(tiny_ckpt):
     assert td["action"].shape == (4, 33)
     nxt = env.step(td)["next"]
     assert nxt["reward"].shape == (4, 1) and nxt["status"].shape == (4,)
+    assert env.action_spec.is_in(td["action"])  # the GraspEnv contract: in spec, batched
+    roll = env.rollout(1, module)
+    assert roll.batch_size == (4, 1) and roll["next", "reward"].shape == (4, 1, 1)
     env.set_seed(0)
     first = module(env.reset())["action"]
     env.set_seed(0)
