@@ -92,9 +92,32 @@ def cmd_grasp_synth(args) -> int:
     return 0
 
 
+def _check_grasp_gen_flags(args) -> None:
+    if not (math.isfinite(args.object_scale) and args.object_scale > 0):
+        raise InputError(f"--object-scale must be a finite number > 0, got {args.object_scale}")
+    if args.n_per_object < 1:
+        raise InputError(f"--n-per-object must be at least 1, got {args.n_per_object}")
+    if args.ddim and args.steps < 1:
+        raise InputError(f"--steps must be at least 1, got {args.steps}")
+    if args.steps != STEPS_DEFAULT and not args.ddim:
+        raise InputError("--steps sets the DDIM steps: give --ddim with it (DDPM always takes all T steps)")
+    for flag in ("guidance", "attraction", "self_penetration"):
+        v = getattr(args, flag)
+        if v is not None and not (math.isfinite(v) and v >= 0):
+            raise InputError(f"--{flag.replace('_', '-')} must be a finite number >= 0, got {v}")
+    if args.tta_steps < 0:
+        raise InputError(f"--tta-steps must be >= 0, got {args.tta_steps}")
+    if args.generator != "diffusion" and (args.guidance is not None or args.ddim):
+        raise InputError("--guidance and --ddim apply to --generator diffusion only")
+
+
+STEPS_DEFAULT = 10
+
+
 def cmd_grasp_gen(args) -> int:
     from harness.sim.objects import expand_object_refs
 
+    _check_grasp_gen_flags(args)
     try:
         objects = expand_object_refs(args.objects)
     except ValueError as e:
@@ -287,7 +310,7 @@ def build_parser() -> argparse.ArgumentParser:
     gg.add_argument("--checkpoint", default=None, help="diffusion or cvae: a checkpoint (default: the shipped one)")
     gg.add_argument("--guidance", type=float, default=None,
                     help="diffusion: the guidance scale lambda (default: the shipped model's tuned value; 0 turns it off)")
-    gg.add_argument("--steps", type=int, default=10, help="with --ddim: the number of DDIM steps")
+    gg.add_argument("--steps", type=int, default=STEPS_DEFAULT, help="with --ddim: the number of DDIM steps")
     gg.add_argument("--ddim", action="store_true", help="diffusion: sample with DDIM instead of all T DDPM steps")
     gg.add_argument("--attraction", type=float, default=None,
                     help="diffusion, guided: weight of the fingertip surface-attraction term (not in the paper; "
@@ -301,7 +324,9 @@ def build_parser() -> argparse.ArgumentParser:
     gg.add_argument("--objects", default="test", help="splits, built-in names, mesh files and directories, mixed")
     gg.add_argument("--object-scale", type=float, default=1.0, help="scale applied to mesh files")
     gg.add_argument("--n-per-object", type=int, default=64, help="grasps per object")
-    gg.add_argument("--seed", type=int, default=0, help="object k's samples come from (seed, k)")
+    gg.add_argument("--seed", type=int, default=0,
+                    help="diffusion and cvae: object k of the list samples from (seed, k); copy: one generator "
+                         "seeded with it picks the copied grasps of the whole list")
     gg.add_argument("--out", required=True, help="output grasp file (.npz)")
     gg.set_defaults(fn=cmd_grasp_gen)
 

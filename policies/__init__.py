@@ -1,13 +1,13 @@
-"""Generators and baselines as TensorDict modules (SceneDiffuser DDPM, cVAE, copy).
+"""Grasp generators and baselines as TensorDict modules: the SceneDiffuser DDPM and the cVAE.
 
-They depend only on ``harness``'s public API: the contracts of ``harness.contract`` (grasp
-files, TensorDict keys) and the hand descriptions of ``harness.handmodel`` (joint order,
-limits, MJCF, collision geometry). Built so far: ``policies.kinematics``, a differentiable
-forward kinematics of either hand in torch, checked against ``mj_kinematics``; and
-``policies.diffusion``, the DDPM process (linear and cosine schedules, posterior, DDPM and
-DDIM samplers with a guidance hook), checked against closed forms and an oracle;
-``policies.networks`` (the PointNet object encoder, the cross-attention pose denoiser and
-its concatenated-token variant), ``policies.grasp_diffusion`` (the model), ``policies.data``,
-``policies.checkpoint`` and ``policies.train`` (seeded, resumable training with a loss log:
-``python -m policies.train --data GRASPS.npz --out CKPT``).
+They depend only on ``harness.api`` (a test parses every import). Kept apart, as in
+diffusion_policy:
+
+    model     networks (PointNet tokens, the pose denoiser), grasp_diffusion, cvae;
+              diffusion (schedules, posterior, DDPM/DDIM samplers, the guidance hook);
+              kinematics (torch FK of either hand from its MJCF); guidance (phi_o and the
+              extra terms)
+    policy    generate (DiffusionGenerator, CVAEGenerator, write_grasps, GeneratorModule);
+              shipped (the checkpoints in policies/checkpoints/ and their tuned settings)
+    training  train (``python -m policies.train``), data, checkpoint
 """

@@ -2,7 +2,8 @@
 
     encoder   q(z | x, o) = N(mu, diag sigma^2) from [x, pool(tokens(o))]  (x: the normalised grasp)
     decoder   x_hat = f(z, pool(tokens(o)))
-    loss      ||x_hat - x||^2 + beta KL(q || N(0, I)), per dimension means
+    loss      ||x_hat - x||^2 + beta KL(q || N(0, I)), each a mean over its dimensions (a
+              beta-weighted ELBO)
     sample    z ~ N(0, I), x = f(z, o), then the output map of ``GraspDiffusion`` (rot6d
               orthonormalised, joints clamped to the limits)
 
@@ -91,11 +92,12 @@ class GraspCVAE(nn.Module):
             g = self.output_map(self.denormalise(self.dec(torch.cat([z, c], -1))))
         if cost is None or tta_steps <= 0:
             return g
-        g = g.double().requires_grad_(True)
-        opt = torch.optim.Adam([g], lr=tta_lr)
-        for _ in range(tta_steps):
-            opt.zero_grad()
-            cost(g).sum().backward()
-            opt.step()
+        with torch.enable_grad():  # also when called under torch.no_grad (a collector's policy)
+            g = g.double().requires_grad_(True)
+            opt = torch.optim.Adam([g], lr=tta_lr)
+            for _ in range(tta_steps):
+                opt.zero_grad()
+                cost(g).sum().backward()
+                opt.step()
         with torch.no_grad():
             return self.output_map(g.float())

@@ -155,7 +155,9 @@ def sample_ddim(model: EpsModel, sched: Schedule, shape: tuple[int, int], genera
                 steps: int = 10, guidance: Guidance | None = None, dtype: torch.dtype = torch.float32,
                 x0_bounds: Bounds | None = None) -> torch.Tensor:
     """Deterministic DDIM (eta = 0) on ``steps`` evenly spaced timesteps; a clipped x_0
-    estimate gives the step its eps back, eps = (x_t - sqrt(abar_t) x_0) / sqrt(1 - abar_t)."""
+    estimate gives the step its eps back, eps = (x_t - sqrt(abar_t) x_0) / sqrt(1 - abar_t).
+    Guidance shifts the x_0 estimate, with 1 - abar_t in place of the posterior variance; the
+    shifted x_0 is not clipped again."""
     grid = torch.linspace(sched.T - 1, 0, steps).round().long().unique_consecutive().tolist()
     x = torch.randn(shape, generator=generator, dtype=dtype)
     abar = sched.abar.to(dtype)

@@ -2,16 +2,24 @@
 
 ``DiffusionGenerator(checkpoint, guidance=lambda, ddim_steps=None)`` samples grasps for an
 object (a built-in name or a mesh path). With ``guidance > 0`` each reverse step whose t lies
-in ``window`` is pushed down the gradient of the penetration cost phi_o (``policies.guidance``),
-scaled by lambda times the step's posterior variance, the gradient clipped per sample (the
-paper's optimisation guidance); ``guidance=0`` samples the model alone. ``attraction`` and
-``self_penetration`` add those terms to phi with their weights (not in the paper). The cost
-reads ``guide_points`` samples of the hand's surface (the benchmark's metric reads 3,200).
+in ``window`` is pushed down the gradient of the penetration cost phi_o (``policies.guidance``)
+in the normalised pose space, in the paper's form (``form="variance"``: lambda times the step's
+posterior variance, the gradient's norm clipped per sample at ``clip``) or the appendix's
+(``form="appendix"``: lambda grad, each entry clipped at ``clip``), on all dimensions or on
+the finger joints only (``dims="fingers"``: not the root pose, not the joints that move the
+palm); ``guidance=0`` samples the model alone. ``attraction`` and ``self_penetration`` add
+those terms to phi with their weights (not in the paper). The cost reads ``guide_points``
+samples of the hand's surface (the benchmark's metric reads 3,200).
+
+``write_grasps`` seeds the k-th object of its list with (seed, k): a run repeats row for row,
+and an object's grasps depend on its place in the list, not on the other objects' samples.
 
 ``GeneratorModule(generator)`` is the same generator as a TensorDict module for
-``GraspEnv``: it reads ``cloud`` and ``object`` (the object's name) and writes ``action``,
-batched; the samples of an object in a batch come from a generator seeded by (seed, the
-first episode of those rows), so the same episodes give the same grasps.
+``GraspEnv``: it reads ``object`` (the object's name) and ``episode`` and writes ``action``,
+batched; the rows of one object in a batch are sampled together, from a generator seeded by
+(seed, the first episode of those rows), so the same batch of episodes gives the same grasps
+(a different batching of the same episodes may not). It samples for the generator's own hand
+at scale 1.
 """
 
 from __future__ import annotations
@@ -30,6 +38,17 @@ from policies.train import KIND, build
 
 
 GUIDED_DIMS = ("all", "fingers")
+
+
+def finger_joints(desc) -> np.ndarray:
+    """(J,) 0 for the joints that move the palm (on the palm body or above it: the Shadow Hand's
+    two wrist joints), 1 for the others (the fingers)."""
+    m = desc.model
+    palm_and_above, b = set(), desc.palm_body
+    while b > 0:
+        palm_and_above.add(b)
+        b = int(m.body_parentid[b])
+    return np.array([0.0 if int(m.jnt_bodyid[j]) in palm_and_above else 1.0 for j in desc.joint_ids])
 
 
 class DiffusionGenerator:
@@ -61,9 +80,8 @@ class DiffusionGenerator:
             return cost(m.output_map(m.denormalise(x)).double()).to(x.dtype)
 
         mask = None
-        if self.dims == "fingers":  # the joints below the wrist: not the root pose, not the wrist's two
-            mask = torch.zeros(m.dim)
-            mask[9 + 2:] = 1.0
+        if self.dims == "fingers":
+            mask = torch.cat([torch.zeros(9), torch.as_tensor(finger_joints(self.fk.desc), dtype=torch.float32)])
         return Guidance(phi, self.guidance, self.window, self.clip, self.form, mask)
 
     def generate(self, obj_ref: str, n: int, seed: int = 0, scale: float = 1.0) -> np.ndarray:

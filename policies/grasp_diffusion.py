@@ -93,8 +93,8 @@ class GraspDiffusion(nn.Module):
         return torch.cat([g[:, :3], R[..., 0], R[..., 1], joints], 1)
 
     def x0_bounds(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """The box of valid grasps, normalised: translation within ``MAX_REACH_M`` of the object's
-        origin, rot6d entries in [-1, 1], joints within their limits."""
+        """The box of valid grasps, normalised: each translation coordinate within
+        +-``MAX_REACH_M`` of the object's origin, rot6d entries in [-1, 1], joints within their limits."""
         lo = torch.cat([torch.full((3,), -MAX_REACH_M), torch.full((6,), -1.0), self.limits[:, 0]])
         hi = torch.cat([torch.full((3,), MAX_REACH_M), torch.full((6,), 1.0), self.limits[:, 1]])
         return self.normalise(lo), self.normalise(hi)

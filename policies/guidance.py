@@ -5,8 +5,9 @@
     object's convex parts (the geometry the benchmark's penetration metric uses): exact for
     boxes, spheres, cylinders and capsules, half-spaces for hulls.
 ``SurfaceAttraction`` (not in the paper; DexGrasp Anything found it helps) the distance of
-    each fingertip's nearest surface point to the object: sum over tips of
-    min_i |p_i - nearest object sample|, pulling the tips onto the surface.
+    each fingertip geom's nearest surface point to the object: sum over the collision geoms
+    of the fingertip bodies of min_i |p_i - nearest object sample|, pulling the tips onto
+    the surface.
 ``SelfPenetration`` (not in the paper; DexGrasp Anything found it helps) how deep the hand's
     capsules of different fingers overlap: each capsule's axis sampled at k points,
     sum over capsule pairs on different fingers of max(0, r_a + r_b - min_ij |a_i - b_j|).

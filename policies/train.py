@@ -4,7 +4,7 @@
         [--minutes 30] [--steps N] [--batch 128] [--lr 2e-4] [--schedule cosine] [--seed 0]
     python -m policies.train --kind grasp-cvae --data data/shadow_train.npz --out CKPT [--beta 0.01]
 
-Adam on the model's loss (eps-prediction for the diffusion model, the ELBO for the cVAE),
+Adam on the model's loss (eps-prediction for the diffusion model, the beta-weighted ELBO for the cVAE),
 TensorDict batches of data-engine grasps, a few objects per batch, each encoded once. The checkpoint (``policies.checkpoint``) is written every
 ``--save-every`` steps and at the end; running the same command again resumes from it (the
 same data and configuration, or it refuses). Losses go to ``OUT.log.csv``: step, loss,
@@ -24,7 +24,7 @@ from pathlib import Path
 import torch
 from tqdm import tqdm
 
-from harness.api import hand_description
+from harness.api import InputError, hand_description
 from policies import checkpoint
 from policies.data import GraspData
 from policies.cvae import CVAEConfig, GraspCVAE
@@ -37,9 +37,13 @@ KINDS = {"grasp-diffusion": (DiffusionConfig, GraspDiffusion), "grasp-cvae": (CV
 def build(ck: dict):
     """The model of a checkpoint, its weights loaded."""
     config_cls, model_cls = KINDS[ck["kind"]]
-    model = model_cls(config_cls(**ck["config"]), ck["hand"], ck["mean"].numpy(), ck["std"].numpy(),
-                      ck["limits"].numpy())
-    model.load_state_dict(ck["model"])
+    try:
+        model = model_cls(config_cls(**ck["config"]), ck["hand"], ck["mean"].numpy(), ck["std"].numpy(),
+                          ck["limits"].numpy())
+        model.load_state_dict(ck["model"])
+    except (KeyError, TypeError, RuntimeError, AttributeError) as e:
+        raise checkpoint.CheckpointError(f"the {ck['kind']} checkpoint does not fit its model: {type(e).__name__}: "
+                                         f"{' '.join(str(e).split())[:200]}") from None
     return model.eval()
 
 
@@ -59,6 +63,9 @@ def train(data_path: str | Path, out: str | Path, config=DiffusionConfig(), step
     step, losses = 0, []
     if out.exists():
         ck = checkpoint.load(out, kind, data.hand)
+        if "optimizer" not in ck:
+            raise checkpoint.CheckpointError(f"{out} is a shipped checkpoint (no optimizer state) and cannot be "
+                                             "resumed; use another --out")
         if ck["data_sha256"] != data.sha256 or ck["config"] != config.to_dict():
             raise checkpoint.CheckpointError(f"{out} was trained on other data or another configuration; "
                                              "use another --out")
@@ -124,12 +131,17 @@ def main(argv: list[str] | None = None) -> int:
     for f in fields(config_cls):
         ap.add_argument(f"--{f.name.replace('_', '-')}", type=type(f.default), default=f.default)
     args = ap.parse_args(argv)
+    for name in ("steps", "batch", "objects_per_batch", "save_every"):
+        if getattr(args, name) < 1:
+            ap.error(f"--{name.replace('_', '-')} must be at least 1")
+    if not args.minutes > 0 or not args.lr > 0:
+        ap.error("--minutes and --lr must be positive")
     config = config_cls(**{f.name: getattr(args, f.name) for f in fields(config_cls)})
     try:
         report = train(args.data, args.out, config, args.steps, args.minutes, args.batch, args.lr, args.seed,
-                       args.save_every, not args.quiet, command=" ".join(["python -m policies.train", *sys.argv[1:]]),
+                       args.save_every, not args.quiet, command=" ".join(["python -m policies.train", *(sys.argv[1:] if argv is None else argv)]),
                        objects_per_batch=args.objects_per_batch)
-    except (checkpoint.CheckpointError, ValueError) as e:
+    except (checkpoint.CheckpointError, InputError, ValueError) as e:
         print(f"policies.train: error: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
     print(report)

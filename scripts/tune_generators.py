@@ -6,7 +6,8 @@ checkpoint (of a sweep of its KL weight beta, by plain success) and its test-tim
 steps, are picked on a fixed slice of the training objects (every
 ``--every``-th of ``train``, fresh samples), scored under ``strict``. The pick is the setting
 with the highest success with penetration at most 3 mm (the README's headline number), then
-the highest success, then the fastest. Results are kept under ``--out`` (a rerun resumes) and printed as a
+the highest success (for the cVAE, then the fewest adaptation steps); the first of equals
+in the grid wins. Results are kept under ``--out`` (a rerun resumes) and printed as a
 table; ``--write`` stores the picks in ``policies/checkpoints/defaults.json``.
 
     python scripts/tune_generators.py [--only diffusion|cvae] --diffusion CKPT --cvae CKPT [CKPT ...] [--n-per-object 16] [--every 6] [--write]
@@ -70,8 +71,8 @@ def main() -> None:
         s, rep = score(tag, lambda: DiffusionGenerator(args.diffusion, **kw))
         print(f"| diffusion | {label} | {s['success_rate']:.3f} | {s['success_rate_pen_3mm']:.3f} | "
               f"{s['penetration_mm_mean']:.2f} | {rep['samples_per_s']:.1f} |", flush=True)
-        key = (s["success_rate_pen_3mm"], s["success_rate"], rep["samples_per_s"])
-        if kw.get("guidance", 0) > 0 and key > best.get("diffusion", ((-1, 0, 0),))[0]:
+        key = (s["success_rate_pen_3mm"], s["success_rate"])
+        if kw.get("guidance", 0) > 0 and key > best.get("diffusion", ((-1, 0),))[0]:
             best["diffusion"] = (key, {k: list(v) if isinstance(v, tuple) else v for k, v in kw.items()})
     cvae_keys: dict[tuple[str, int], tuple] = {}
     for ck in args.cvae if args.only != "diffusion" else ():
@@ -80,7 +81,7 @@ def main() -> None:
             print(f"| cVAE {Path(ck).name} | TTA {steps} steps | {s['success_rate']:.3f} | "
                   f"{s['success_rate_pen_3mm']:.3f} | {s['penetration_mm_mean']:.2f} | {rep['samples_per_s']:.1f} |",
                   flush=True)
-            cvae_keys[ck, steps] = (s["success_rate_pen_3mm"], s["success_rate"], rep["samples_per_s"])
+            cvae_keys[ck, steps] = (s["success_rate_pen_3mm"], s["success_rate"], -steps)
     if cvae_keys:  # the checkpoint: the best plain cVAE (success at 3 mm, then success); then its best TTA steps
         ck = max(args.cvae, key=lambda c: cvae_keys[c, 0])
         steps = max(TTA_STEPS[1:], key=lambda n: cvae_keys[ck, n])

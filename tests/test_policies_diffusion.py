@@ -69,8 +69,8 @@ def test_both_samplers_return_the_oracles_target(name):
 
 def test_the_same_seed_gives_the_same_samples_and_guidance_lowers_phi():
     s = linear_schedule()
-    net = torch.nn.Sequential(torch.nn.Linear(34, 32), torch.nn.Tanh(), torch.nn.Linear(32, 33))
     torch.manual_seed(0)
+    net = torch.nn.Sequential(torch.nn.Linear(34, 32), torch.nn.Tanh(), torch.nn.Linear(32, 33))
     model = lambda x, t: net(torch.cat([x, t[:, None].float() / 100], 1))  # noqa: E731
     a = sample_ddpm(model, s, (8, 33), torch.Generator().manual_seed(3))
     b = sample_ddpm(model, s, (8, 33), torch.Generator().manual_seed(3))

@@ -57,10 +57,13 @@ def test_self_penetration_matches_mujocos_capsule_distances_and_a_step_lowers_it
         d.qpos[m.jnt_qposadr[desc.joint_ids]] = q
         mujoco.mj_kinematics(m, d)
         ids = [desc.geoms[i].geom_id for i in cost.index]
-        ref = sum(max(0.0, -mujoco.mj_geomDistance(m, d, ids[a], ids[b], 0.05, None)) for a, b in cost.pairs.tolist())
+        per_pair = np.array([max(0.0, -mujoco.mj_geomDistance(m, d, ids[a], ids[b], 0.05, None))
+                             for a, b in cost.pairs.tolist()])
+        ref = per_pair.sum()
         g = torch.as_tensor(np.concatenate([[0, 0, 0, 1, 0, 0, 0, 1, 0], q])[None])
         ours = cost(g).item()
-        assert abs(ours - ref) < 1.5e-3 * max(1, len(cost.pairs))  # the axis sampling's error only
+        # the axis sampling's error only: at most 0.3 mm per overlapping pair (21 samples a capsule)
+        assert abs(ours - ref) <= 3e-4 * max(1, (per_pair > 0).sum()) + 1e-9
         seen += ref > 0
         if ref > 1e-3:
             x = g.clone().requires_grad_(True)

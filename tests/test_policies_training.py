@@ -91,10 +91,14 @@ def test_a_shipped_checkpoint_samples_like_the_trained_one_and_is_smaller(one_ob
 def test_policies_use_only_the_public_api():
     from pathlib import Path
 
+    import ast
+
     for f in (Path(__file__).parents[1] / "policies").glob("*.py"):
-        for line in f.read_text().splitlines():
-            if line.startswith(("from harness", "import harness")):
-                assert line.startswith("from harness.api import"), (f.name, line)
+        for node in ast.walk(ast.parse(f.read_text())):  # imports inside functions too
+            if isinstance(node, ast.Import):
+                assert not any(a.name.split(".")[0] == "harness" for a in node.names), (f.name, node.lineno)
+            elif isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[0] == "harness":
+                assert node.module == "harness.api", (f.name, node.lineno, node.module)
 
 
 def test_the_cvae_trains_and_samples_valid_grasps_with_and_without_adaptation(one_object, tmp_path):

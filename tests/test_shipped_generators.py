@@ -3,10 +3,12 @@
 import json
 
 import pytest
+
+from policies.generate import DiffusionGenerator
 import torch
 
 from policies import checkpoint
-from policies.shipped import FILES, ROOT, default_checkpoint, defaults
+from policies.shipped import FILES, ROOT, default_checkpoint, defaults, settings
 
 pytestmark = pytest.mark.skipif(not all((ROOT / f).exists() for f in FILES.values()),
                                 reason="no shipped checkpoints in this checkout")
@@ -22,7 +24,7 @@ def test_the_shipped_checkpoints_fit_the_budget_and_load_with_weights_only():
         assert ck["command"].startswith("python -m policies.train") and "optimizer" not in ck
         assert ck["mean"].shape == (33,) and (ck["std"] > 0).all()
         checkpoint.load(path, kind, "shadow")
-    assert total <= 15 * 2**20
+    assert total <= 15e6  # the budget: 15 MB
 
 
 def test_the_tuned_settings_say_how_they_were_chosen():
@@ -36,8 +38,7 @@ def test_the_shipped_diffusion_model_samples_valid_deterministic_grasps():
     from harness.api import hand_description
     from policies.generate import DiffusionGenerator
 
-    gen = DiffusionGenerator(default_checkpoint("diffusion"), guidance=defaults()["diffusion"]["guidance"],
-                             ddim_steps=10)
+    gen = DiffusionGenerator(default_checkpoint("diffusion"), ddim_steps=10, **settings("diffusion"))
     a, b = gen.generate("box_04", 4, seed=5), gen.generate("box_04", 4, seed=5)
     assert (a == b).all() and a.shape == (4, 33)
     lo, hi = hand_description("shadow").joint_limits.T
@@ -54,3 +55,28 @@ def test_the_shipped_factories_score_through_grasp_eval(tmp_path):
                  "--out", str(out), "--quiet"]) == 0
     s = json.loads((out / "summary.json").read_text())
     assert s["n_grasps"] == 2 and s["n_invalid"] == 0
+
+
+def test_the_shipped_guided_step_lowers_the_penetration_of_penetrating_grasps(known_good):
+    import numpy as np
+
+    from harness.api import load_grasp_file, resolve_object
+    from policies.data import object_cloud
+    from policies.diffusion import _guided_shift
+
+    gen = DiffusionGenerator(default_checkpoint("diffusion"), **settings("diffusion"))
+    gf = load_grasp_file(known_good)
+    q = np.array(gf.qpos)
+    q[:, 12:] = np.minimum(q[:, 12:] * 1.3, gen.model.limits[3:, 1].numpy())  # fingers closed into the object
+    lowered = 0
+    for g, obj in list(zip(q, gf.objects))[:4]:
+        guide = gen._guidance(resolve_object(obj), object_cloud(obj, gen.model.config.n_points))
+        x = gen.model.normalise(torch.as_tensor(g[None], dtype=torch.float32))
+        t = torch.zeros(1, dtype=torch.long)
+        before = guide.phi(x, t).item()
+        shift = _guided_shift(guide, x, t, torch.ones(1, 1))
+        assert (shift[:, :11] == 0).all()  # root pose and wrist untouched, as the shipped setting says
+        if before > 0:
+            assert guide.phi(x + shift, t).item() < before
+            lowered += 1
+    assert lowered >= 2  # the closed fingers do penetrate
