@@ -21,7 +21,6 @@ import torch
 from torch import nn
 
 from policies.grasp_diffusion import GraspDiffusion
-from policies.kinematics import rot6d_to_matrix
 from policies.networks import ObjectEncoder
 
 
@@ -56,6 +55,7 @@ class GraspCVAE(nn.Module):
 
     normalise = GraspDiffusion.normalise
     denormalise = GraspDiffusion.denormalise
+    output_map = GraspDiffusion.output_map
 
     @property
     def dim(self) -> int:
@@ -78,11 +78,6 @@ class GraspCVAE(nn.Module):
         rec = ((self.dec(torch.cat([z, c], -1)) - x) ** 2).mean()
         kl = (-0.5 * (1 + logvar - mu ** 2 - logvar.exp())).mean()
         return rec + self.config.beta * kl
-
-    def output_map(self, g: torch.Tensor) -> torch.Tensor:
-        R = rot6d_to_matrix(g[:, 3:9])
-        joints = torch.minimum(torch.maximum(g[:, 9:], self.limits[:, 0]), self.limits[:, 1])
-        return torch.cat([g[:, :3], R[..., 0], R[..., 1], joints], 1)
 
     def sample(self, cloud: torch.Tensor, n: int, generator: torch.Generator, cost=None, tta_steps: int = 0,
                tta_lr: float = 1e-3) -> torch.Tensor:

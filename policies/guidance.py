@@ -21,15 +21,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from harness.api import ObjectAsset
+from harness.api import ObjectAsset, quat_to_matrix
 from policies.kinematics import HandKinematics
 
-
-def _quat_to_mat(q) -> np.ndarray:
-    w, x, y, z = np.asarray(q, float) / np.linalg.norm(q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
 class ObjectDepth(torch.nn.Module):
@@ -39,7 +33,7 @@ class ObjectDepth(torch.nn.Module):
         super().__init__()
         self.parts = []
         for part in obj.parts:
-            R = torch.as_tensor(_quat_to_mat(part.quat), dtype=dtype)
+            R = torch.as_tensor(quat_to_matrix(part.quat), dtype=dtype)
             pos = torch.as_tensor(part.pos, dtype=dtype)
             size = torch.as_tensor(part.size, dtype=dtype) if part.size else None
             planes = None

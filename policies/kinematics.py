@@ -18,16 +18,10 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from harness.api import HandDescription
+from harness.api import HandDescription, quat_to_matrix
 
 _HINGE, _SLIDE = 3, 2  # mjtJoint values
 
-
-def _quat_to_mat(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q / np.linalg.norm(q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
 def rot6d_to_matrix(r6: torch.Tensor) -> torch.Tensor:
@@ -63,7 +57,7 @@ class HandKinematics(torch.nn.Module):
         self._parent = [slot.get(int(m.body_parentid[b]), -1) for b in self.bodies]
         t = lambda a: torch.as_tensor(np.asarray(a), dtype=dtype)  # noqa: E731
         self._pos = [t(m.body_pos[b]) for b in self.bodies]
-        self._rot = [t(_quat_to_mat(m.body_quat[b])) for b in self.bodies]
+        self._rot = [t(quat_to_matrix(m.body_quat[b])) for b in self.bodies]
         self._joints = []
         for b in self.bodies:
             js = []
@@ -79,7 +73,7 @@ class HandKinematics(torch.nn.Module):
         self._R_root_mount, self._p_root_mount = t(T[:3, :3]), t(T[:3, 3])
         self._geom_slot = [slot[g.body_id] for g in desc.geoms]
         self._geom_pos = [t(m.geom_pos[g.geom_id]) for g in desc.geoms]
-        self._geom_rot = [t(_quat_to_mat(m.geom_quat[g.geom_id])) for g in desc.geoms]
+        self._geom_rot = [t(quat_to_matrix(m.geom_quat[g.geom_id])) for g in desc.geoms]
         self._pts = [t(g.points) for g in desc.geoms]
         self._nrm = [t(g.normals) for g in desc.geoms]
 
