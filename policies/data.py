@@ -16,13 +16,18 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from harness.api import load_grasp_file, resolve_object
+from harness.api import ObjectAsset, load_grasp_file, resolve_object
+
+
+def asset_cloud(obj: ObjectAsset, n_points: int) -> torch.Tensor:
+    """(n_points, 6) surface points and outward normals of an object, in its frame."""
+    pts, nrm = obj.point_cloud(n_points, seed=0)
+    return torch.as_tensor(np.concatenate([pts, nrm], 1), dtype=torch.float32)
 
 
 def object_cloud(ref: str, n_points: int, scale: float = 1.0) -> torch.Tensor:
-    """(n_points, 6) surface points and outward normals of an object, in its frame."""
-    pts, nrm = resolve_object(ref, scale).point_cloud(n_points, seed=0)
-    return torch.as_tensor(np.concatenate([pts, nrm], 1), dtype=torch.float32)
+    """``asset_cloud`` of a built-in name or mesh path."""
+    return asset_cloud(resolve_object(ref, scale), n_points)
 
 
 @dataclass

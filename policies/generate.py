@@ -30,7 +30,7 @@ from tensordict.nn import TensorDictModuleBase
 
 from harness.api import hand_description, resolve_object
 from policies import checkpoint
-from policies.data import object_cloud
+from policies.data import asset_cloud
 from policies.diffusion import Guidance
 from policies.guidance import GraspCost, PenetrationCost, SelfPenetration, SurfaceAttraction
 from policies.kinematics import HandKinematics
@@ -87,7 +87,7 @@ class DiffusionGenerator:
     def generate(self, obj_ref: str, n: int, seed: int = 0, scale: float = 1.0) -> np.ndarray:
         """``n`` grasp vectors (n, D) for the object, in its frame."""
         obj = resolve_object(obj_ref, scale)
-        cloud = object_cloud(obj_ref, self.model.config.n_points, scale)
+        cloud = asset_cloud(obj, self.model.config.n_points)
         g = torch.Generator().manual_seed(int(seed))
         out = self.model.sample(cloud, n, g, self.ddim_steps, self._guidance(obj, cloud))
         return out.double().numpy()
@@ -104,8 +104,9 @@ class CVAEGenerator:
         self.source = {"checkpoint": str(ckpt), "tta_steps": tta_steps, "tta_lr": tta_lr}
 
     def generate(self, obj_ref: str, n: int, seed: int = 0, scale: float = 1.0) -> np.ndarray:
-        cloud = object_cloud(obj_ref, self.model.config.n_points, scale)
-        cost = PenetrationCost(resolve_object(obj_ref, scale), self.fk) if self.tta_steps > 0 else None
+        obj = resolve_object(obj_ref, scale)
+        cloud = asset_cloud(obj, self.model.config.n_points)
+        cost = PenetrationCost(obj, self.fk) if self.tta_steps > 0 else None
         g = torch.Generator().manual_seed(int(seed))
         return self.model.sample(cloud, n, g, cost, self.tta_steps, self.tta_lr).double().numpy()
 
