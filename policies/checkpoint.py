@@ -51,7 +51,7 @@ def load(path: str | Path, kind: str, hand: str | None = None) -> dict:
     return ck
 
 
-TRAINING_ONLY = ("optimizer", "generator")
+TRAINING_ONLY = ("optimizer", "generator", "raw_model", "ema_n")
 
 
 def ship(src: str | Path, dst: str | Path, kind: str) -> dict:

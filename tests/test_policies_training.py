@@ -60,6 +60,45 @@ def test_a_killed_run_resumes_to_the_same_weights(one_object, tmp_path):
     assert len((tmp_path / "cut.log.csv").read_text().splitlines()) == 61
 
 
+def test_weight_averaging_and_rate_decay_resume_and_ship_the_average(one_object, tmp_path, monkeypatch):
+    opts = dict(steps=30, batch=8, progress=False, lr=1e-2, lr_decay="cosine", ema=0.9)
+    train(one_object, tmp_path / "full.pt", TINY, **opts)
+    with pytest.raises(checkpoint.CheckpointError, match="other options"):
+        train(one_object, tmp_path / "full.pt", TINY, **opts | {"ema": 0.5})
+    real_save = checkpoint.save
+
+    def killed_after_first_save(path, payload):
+        real_save(path, payload)
+        raise KeyboardInterrupt  # the run dies right after its step-12 checkpoint
+
+    monkeypatch.setattr(checkpoint, "save", killed_after_first_save)
+    with pytest.raises(KeyboardInterrupt):
+        train(one_object, tmp_path / "cut.pt", TINY, save_every=12, **opts)
+    monkeypatch.setattr(checkpoint, "save", real_save)
+    assert checkpoint.load(tmp_path / "cut.pt", KIND)["step"] == 12
+    train(one_object, tmp_path / "cut.pt", TINY, **opts)
+    a, b = checkpoint.load(tmp_path / "full.pt", KIND), checkpoint.load(tmp_path / "cut.pt", KIND)
+    assert a["losses"] == b["losses"] and a["ema_n"] == b["ema_n"] == 30
+    for k in a["model"]:
+        assert torch.equal(a["model"][k], b["model"][k]) and torch.equal(a["raw_model"][k], b["raw_model"][k])
+    # the average is not the last weights, and ship keeps the average as the sampled model
+    name = next(k for k in a["model"] if k.endswith(".weight"))
+    assert not torch.equal(a["model"][name], a["raw_model"][name])
+    kept = checkpoint.ship(tmp_path / "full.pt", tmp_path / "s.pt", KIND)
+    assert "raw_model" not in kept and torch.equal(kept["model"][name], a["model"][name])
+
+
+def test_the_average_follows_its_closed_form(one_object, tmp_path):
+    # with d = 0.5 over 2 steps: w_ema = 0.5 w_1 + 0.5 w_2 (the first update copies w_1)
+    train(one_object, tmp_path / "one.pt", TINY, steps=1, batch=8, progress=False, lr=1e-2, ema=0.5)
+    train(one_object, tmp_path / "two.pt", TINY, steps=2, batch=8, progress=False, lr=1e-2, ema=0.5)
+    one, two = checkpoint.load(tmp_path / "one.pt", KIND), checkpoint.load(tmp_path / "two.pt", KIND)
+    for k, v in two["model"].items():
+        if v.dtype.is_floating_point:
+            want = 0.5 * one["raw_model"][k] + 0.5 * two["raw_model"][k]
+            assert torch.allclose(v, want, atol=1e-6), k
+
+
 def test_bad_checkpoints_fail_in_one_line(one_object, tmp_path):
     train(one_object, tmp_path / "m.pt", TINY, steps=2, batch=4, progress=False)
     with pytest.raises(checkpoint.CheckpointError, match="for hand 'shadow', not 'panda-gripper'"):
