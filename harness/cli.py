@@ -152,10 +152,15 @@ def cmd_grasp_gen(args) -> int:
 
 def cmd_clutter_make(args) -> int:
     from harness.arm.dataset import make_dataset
+    from harness.arm.problems import ProblemConfig, parse_mix
 
+    try:
+        problems = ProblemConfig(mix=parse_mix(args.problems)) if args.problems else ProblemConfig()
+    except ValueError as e:
+        raise InputError(f"bad --problems: {e}") from None
     report = make_dataset(args.out, n_scenes=args.n_scenes, seed=args.seed, n_test=args.n_test,
                           trajectories_per_scene=args.trajectories_per_scene, workers=args.workers,
-                          progress=not args.quiet)
+                          progress=not args.quiet, problem_config=problems)
     print(json.dumps(report, indent=2))
     return 0
 
@@ -338,6 +343,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--seed", type=int, default=0, help="scene i of seed s is the same on every machine")
     c.add_argument("--trajectories-per-scene", type=int, default=50,
                    help="solved problems per scene, each with an expert trajectory")
+    c.add_argument("--problems", default=None, metavar="FAMILY[:W],...",
+                   help="problem families and their weights: open (both poses above the clutter), beside, between, "
+                        "across (among the obstacles); default: the benchmark's mix")
     c.add_argument("--out", required=True, help="dataset directory (reruns resume)")
     c.add_argument("--workers", type=int, default=1, help="parallel worker processes")
     c.add_argument("--quiet", action="store_true", help="no progress bar")

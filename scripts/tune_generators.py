@@ -32,7 +32,15 @@ DIFFUSION_GRID = [  # (tag, label, DiffusionGenerator settings)
     *[(f"diffusion_app{lam:g}_c{clip:g}_fingers{'_at' + str(at) if at else ''}",
        f"appendix form, lambda {lam:g}, clip {clip:g}, fingers" + (f", attraction {at}" if at else ""),
        {"guidance": lam, "clip": clip, "form": "appendix", "dims": "fingers", "attraction": float(at)})
-      for lam, clip, at in ((1.0, 0.1, 0), (10.0, 0.1, 0), (10.0, 0.3, 0), (10.0, 0.1, 1))],
+      for lam, clip, at in ((1.0, 0.1, 0), (10.0, 0.1, 0), (10.0, 0.3, 0), (10.0, 0.1, 1), (10.0, 0.1, 0.3),
+                                (30.0, 0.1, 1))],
+    *[(f"diffusion_app{lam:g}_c0.1_fingers{'_at' + str(at) if at else ''}{'_w20' if w else ''}",
+       f"appendix form, lambda {lam:g}, clip 0.1, fingers" + (f", attraction {at}" if at else "")
+       + (", window [0, 20]" if w else ""),
+       {"guidance": lam, "clip": 0.1, "form": "appendix", "dims": "fingers", "attraction": float(at),
+        **({"window": (0, 20)} if w else {})})
+      for lam, at, w in ((3.0, 0, False), (1.0, 0, True), (3.0, 0, True), (10.0, 0, True), (10.0, 0.3, True),
+                         (3.0, 0.3, True))],
 ]
 TTA_STEPS = (0, 25, 100, 300)
 
@@ -49,6 +57,8 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("results/tune"))
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--only", choices=["diffusion", "cvae"], default=None, help="tune one generator only")
+    ap.add_argument("--settings", default=None,
+                    help="comma-separated diffusion setting tags to run (default: the whole grid)")
     ap.add_argument("--write", action="store_true", help="store the picks in policies/checkpoints/defaults.json")
     args = ap.parse_args()
     objects = list(object_names("train"))[:: args.every]
@@ -67,7 +77,14 @@ def main() -> None:
     print(f"objects: {', '.join(objects)}; {args.n_per_object} samples each, strict\n")
     print("| generator | setting | success | success, pen. ≤ 3 mm | pen. mean (mm) | samples/s |\n|---|---|---|---|---|---|")
     best: dict[str, tuple] = {}
-    for tag, label, kw in DIFFUSION_GRID if args.only != "cvae" else ():
+    grid = DIFFUSION_GRID
+    if args.settings:
+        wanted = args.settings.split(",")
+        unknown = sorted(set(wanted) - {t for t, _, _ in grid})
+        if unknown:
+            ap.error(f"unknown --settings {unknown}; the grid's tags: {', '.join(t for t, _, _ in grid)}")
+        grid = [g for g in grid if g[0] in wanted]
+    for tag, label, kw in grid if args.only != "cvae" else ():
         s, rep = score(tag, lambda: DiffusionGenerator(args.diffusion, **kw))
         print(f"| diffusion | {label} | {s['success_rate']:.3f} | {s['success_rate_pen_3mm']:.3f} | "
               f"{s['penetration_mm_mean']:.2f} | {rep['samples_per_s']:.1f} |", flush=True)

@@ -31,7 +31,7 @@ from harness.arm.ik import IKConfig
 from harness.arm.problems import Problem, ProblemConfig
 from harness.arm.scene import ClutterScene, SceneConfig, make_scene, split_ids
 
-VERSION = 2  # 2: IK goals and expert paths keep a clearance to the obstacles
+VERSION = 3  # 2: IK goals and expert paths keep a clearance to the obstacles; 3: problem families
 
 
 class DatasetError(Exception):
@@ -168,7 +168,7 @@ def load_dataset(root: str | Path) -> dict:
         raise DatasetError(f"{root}/dataset.json is corrupt: it needs an integer 'n_scenes'")
     if meta.get("version") != VERSION:
         raise DatasetError(f"{root} was made by clutter-make version {meta.get('version')}; this harness reads "
-                           f"version {VERSION} (goals and expert paths with a 1 cm clearance): make it again")
+                           f"version {VERSION} (problem families among the obstacles): make it again with clutter-make")
     if not isinstance(split, dict) or not all(isinstance(v, list) and all(isinstance(i, int) for i in v)
                                               for v in split.values()):
         raise DatasetError(f"{root}/split.json is corrupt: it needs lists of scene ids")

@@ -75,7 +75,7 @@ def _episode_task(args) -> dict:
     traj = w["trajectories"][k] if k < len(w["trajectories"]) else None
     episode = Episode(w["scene"], w["problems"][k], w["cloud"], traj)
     row = w["executor"].run(episode, w["planner"])
-    row.update(index=f"{sid:04d}/{k:03d}", scene_id=sid, problem=k)
+    row.update(index=f"{sid:04d}/{k:03d}", scene_id=sid, problem=k, family=w["problems"][k].family)
     return row
 
 
@@ -140,6 +140,8 @@ def summarize(rows: list[dict], config: ExecConfig) -> dict:
         "mean_path_length_rad_reached": mean_or_none(r["path_length_rad"] for r in reached),
         "final_ee_position_error_mm": mean_or_none(r["final_ee_position_error_mm"] for r in moved),
         "planning_time_ms_per_step": mean_or_none(r["planning_time_ms_per_step"] for r in moved),
+        "per_family": {f: _rates([r for r in rows if r.get("family", "open") == f], config)
+                       for f in sorted({r.get("family", "open") for r in rows})},
         "per_scene": {str(sid): _rates([r for r in rows if r["scene_id"] == sid], config) for sid in scenes},
     }
 

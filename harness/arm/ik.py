@@ -7,7 +7,8 @@
 
 solved as a QP per iteration by daqp and integrated on the configuration manifold.
 A solution is accepted within ``pos_tol`` and ``rot_tol_deg`` and only if MuJoCo finds
-it collision-free, with ``clearance_m`` (1 cm) to the table and obstacles and no contact
+it collision-free (an iteration whose QP has no solution, mink's ``NoSolutionFound``, ends
+the attempt as a rejection), with ``clearance_m`` (1 cm) to the table and obstacles and no contact
 of the arm with itself.
 """
 
@@ -43,6 +44,7 @@ class IKConfig:
     clearance_m: float = CLEARANCE_M  # a goal must clear the table and obstacles by this much
     min_obstacle_distance: float = CLEARANCE_M + 0.005
     detection_distance: float = 0.05
+    approach_height_m: float = 0.35
 
 
 @dataclass
@@ -97,7 +99,11 @@ class GoalIK:
             ang = np.linalg.norm((here.inverse() @ goal).rotation().log())
             alpha = min(1.0, c.max_pos_step / max(dist, 1e-12), c.max_rot_step / max(ang, 1e-12))
             self.frame.set_target(here.interpolate(goal, alpha))
-            v = mink.solve_ik(self.cfg, [self.frame, self.posture], c.dt, "daqp", damping=1e-5, limits=self.limits)
+            try:
+                v = mink.solve_ik(self.cfg, [self.frame, self.posture], c.dt, "daqp", damping=1e-5,
+                                  limits=self.limits)
+            except mink.NoSolutionFound as e:  # the limits' QP can be infeasible: a rejection, not a crash
+                return IKResult(None, *err, f"infeasible IK step: {' '.join(str(e).split())[:120]}")
             self.cfg.integrate_inplace(v, c.dt)
             err = pose_error(self.cfg.data, arm.ee_site, pos, quat)
             if err[0] < c.pos_tol and err[1] < c.rot_tol_deg:
@@ -114,11 +120,21 @@ class GoalIK:
         return IKResult(q7, *err, None)
 
     def solve(self, pos: np.ndarray, quat: np.ndarray, rng: np.random.Generator) -> IKResult:
-        """Try from HOME, then from ``restarts`` random seeds around it."""
-        last = None
-        for k in range(self.config.restarts + 1):
-            q0 = HOME if k == 0 else HOME + rng.uniform(-1, 1, 7) * self.config.seed_noise
-            q0 = np.clip(q0, self.arm.limits[:, 0], self.arm.limits[:, 1])
+        """Try from HOME; then from the solution for the same pose ``approach_height_m`` higher
+        (a low goal among obstacles is reached from above, not through them); then from
+        ``restarts`` random seeds around HOME."""
+        c = self.config
+        last = self.solve_from(pos, quat, HOME)
+        if last.reason is None:
+            return last
+        if pos[2] < c.approach_height_m:
+            above = self.solve_from(np.array([pos[0], pos[1], c.approach_height_m]), quat, HOME)
+            if above.reason is None:
+                last = self.solve_from(pos, quat, above.q)
+                if last.reason is None:
+                    return last
+        for _ in range(c.restarts):
+            q0 = np.clip(HOME + rng.uniform(-1, 1, 7) * c.seed_noise, self.arm.limits[:, 0], self.arm.limits[:, 1])
             last = self.solve_from(pos, quat, q0)
             if last.reason is None:
                 return last

@@ -4,6 +4,8 @@ l2      The paper's deterministic baseline: a capped step toward the goal in joi
         q_target = clip(q + min(1, delta / ||q_goal - q||) (q_goal - q), joint limits);
         it ignores the scene. (The clip matters only when the measured joints sit a hair
         past a soft MuJoCo limit.)
+goal    The blind lower reference: commands q_goal at every step, clipped to the joint limits
+        (the PD controller does the rest); it ignores the scene and the path.
 ompl    The expert as an upper reference: plans once per episode with RRTConnect on the
         episode's scene, then plays the waypoints, one per planning step.
 replay  Plays the stored expert trajectory of the problem.
@@ -32,6 +34,18 @@ class L2Planner:
         n = float(np.sqrt(delta @ delta))
         target = q + delta * min(1.0, self.max_step / n) if n > 0 else q.copy()
         return np.minimum(np.maximum(target, self._lo), self._hi)
+
+
+class GoalPlanner:
+    def __init__(self):
+        limits = arm_joint_limits()
+        self._lo, self._hi = limits[:, 0].copy(), limits[:, 1].copy()
+
+    def reset(self, episode: Episode) -> None:
+        pass
+
+    def act(self, obs: dict) -> np.ndarray:
+        return np.minimum(np.maximum(np.asarray(obs["q_goal"], float), self._lo), self._hi)
 
 
 class _Follower:
@@ -79,7 +93,7 @@ class OMPLPlanner(_Follower):
         return super().act(obs)
 
 
-PLANNERS = {"l2": L2Planner, "ompl": OMPLPlanner, "replay": ReplayPlanner}
+PLANNERS = {"l2": L2Planner, "goal": GoalPlanner, "ompl": OMPLPlanner, "replay": ReplayPlanner}
 
 
 def make_planner(name: str):
