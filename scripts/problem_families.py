@@ -57,10 +57,13 @@ def main() -> None:
     notes = []
     for family, _ in parse_mix(args.families):
         root = args.out / family / "scenes"
+        timing = args.out / family / "made.json"  # the first (making) run's wall time, kept for reruns
         t = time.perf_counter()
         make_dataset(root, n_scenes=args.n_scenes, seed=args.seed, n_test=0, trajectories_per_scene=args.per_scene,
                      workers=args.workers, progress=False, problem_config=ProblemConfig(mix=((family, 1.0),)))
-        made_s = time.perf_counter() - t
+        if not timing.exists():
+            timing.write_text(json.dumps({"seconds": round(time.perf_counter() - t, 1)}) + "\n")
+        made_s = json.loads(timing.read_text())["seconds"]
         for planner in PLANNERS:
             s = evaluate_planner(planner, root, "all", args.out / family / planner, workers=args.workers,
                                  progress=False)
@@ -69,10 +72,10 @@ def main() -> None:
         reasons = collections.Counter()
         for sid in scene_ids(root, "all"):
             doc = json.loads((root / "scenes" / f"{sid:04d}" / "problems.json").read_text())
-            reasons.update(r.split(":")[0] + ": " + r.split(":")[1].strip().split(" ")[0] if ":" in r else r
+            reasons.update(r.split(":")[0] + ": " + " ".join(r.split(":")[1].split()[:2]) if ":" in r else r
                            for r in doc["rejected"])
         notes.append(f"- {family}: straight line blocked in {line_blocked_share(root):.1%} of problems; "
-                     f"dataset made in {made_s:.0f} s (0 if it existed); rejections: {dict(reasons.most_common())}")
+                     f"dataset made in {made_s:.0f} s; rejections: {dict(reasons.most_common())}")
     print("\n" + "\n".join(notes))
 
 

@@ -110,8 +110,9 @@ def main() -> None:
         current = json.loads(path.read_text()) if path.exists() else {}
         for k, v in picks.items():
             which = f"--diffusion {args.diffusion}" if k == "diffusion" else f"--cvae {' '.join(args.cvae)}"
+            subset = f" --settings {args.settings}" if args.settings and k == "diffusion" else ""
             current[k] = dict(v, tuned_by=f"python scripts/tune_generators.py --only {k} {which} "
-                                             f"--n-per-object {args.n_per_object} --every {args.every}")
+                                             f"--n-per-object {args.n_per_object} --every {args.every}{subset}")
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(current, indent=1) + "\n")
 

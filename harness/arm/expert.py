@@ -91,12 +91,20 @@ class Expert:
             return None, f"no path within {self.config.time_limit_s} s ({status})"
         path = ss.getSolutionPath()
         og.PathSimplifier(si).simplifyMax(path)
-        length = path.length()
-        path.interpolate(max(2, int(np.ceil(length / self.config.waypoint_step)) + 1))
-        states = path.getStates()
-        out = np.array([[s[i] for i in range(7)] for s in states])
-        out[0], out[-1] = q_start, q_goal
-        return out, None
+        corners = np.array([[s[i] for i in range(7)] for s in path.getStates()])
+        corners[0], corners[-1] = q_start, q_goal
+        return resample(corners, self.config.waypoint_step), None
+
+
+def resample(corners: np.ndarray, step: float) -> np.ndarray:
+    """The polyline through ``corners`` (K, 7) with each segment cut evenly into pieces at
+    most ``step`` long (OMPL's ``interpolate(count)`` spreads a count over segments and can
+    leave a piece longer than the step)."""
+    out = [corners[:1]]
+    for a, b in zip(corners[:-1], corners[1:]):
+        n = max(1, int(np.ceil(np.linalg.norm(b - a) / step)))
+        out.append(a + (b - a) * (np.arange(1, n + 1)[:, None] / n))
+    return np.concatenate(out)
 
 
 def path_is_valid(checker: CollisionChecker, path: np.ndarray, step: float) -> bool:
