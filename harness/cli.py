@@ -155,7 +155,7 @@ def cmd_clutter_make(args) -> int:
     from harness.arm.problems import ProblemConfig, parse_mix
 
     try:
-        problems = ProblemConfig(mix=parse_mix(args.problems)) if args.problems else ProblemConfig()
+        problems = ProblemConfig(mix=parse_mix(args.problems)) if args.problems is not None else ProblemConfig()
     except ValueError as e:
         raise InputError(f"bad --problems: {e}") from None
     report = make_dataset(args.out, n_scenes=args.n_scenes, seed=args.seed, n_test=args.n_test,

@@ -2,11 +2,14 @@
 
 A checkpoint is a dict of tensors and plain Python values: ``kind`` (which model),
 ``version``, ``hand``, ``config``, the normalisation ``mean``/``std`` and joint ``limits``,
-the ``model`` state, and for resuming the ``optimizer`` state, the generator state and the
-``step``, with the training ``command``, the data file's SHA-256 and the losses so far.
+the ``model`` state (the weight average when training kept one, ``--ema``), the training
+``options`` (rate, its decay, the average's decay), and for resuming the ``optimizer`` state,
+the generator state, the ``step`` and, with an average, the raw weights (``raw_model``) and
+the average's count (``ema_n``); with the training ``command``, the data file's SHA-256 and
+the losses so far.
 
-``ship`` writes the copy that goes in the repository: the same, without the optimizer and
-generator states (it cannot be resumed, only sampled), the losses thinned to every 10th.
+``ship`` writes the copy that goes in the repository: the same, without the training-only
+state (it cannot be resumed, only sampled), the losses thinned to every 10th.
 """
 
 from __future__ import annotations

@@ -21,12 +21,11 @@ from __future__ import annotations
 
 import argparse
 import csv
+import math
 import sys
 import time
 from dataclasses import fields
 from pathlib import Path
-
-import math
 
 import torch
 from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
@@ -87,8 +86,9 @@ def train(data_path: str | Path, out: str | Path, config=DiffusionConfig(), step
         if ck["data_sha256"] != data.sha256 or ck["config"] != config.to_dict():
             raise checkpoint.CheckpointError(f"{out} was trained on other data or another configuration; "
                                              "use another --out")
-        if ck.get("options", options) != options:
-            raise checkpoint.CheckpointError(f"{out} was trained with other options ({ck['options']}); "
+        before = ck.get("options", {**options, "lr_decay": "none", "ema": 0.0, "decay_steps": None})
+        if before != options:
+            raise checkpoint.CheckpointError(f"{out} was trained with other options ({before}); "
                                              "use another --out")
         if averaged is not None:
             model.load_state_dict(ck["raw_model"])

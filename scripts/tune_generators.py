@@ -7,8 +7,8 @@ steps, are picked on a fixed slice of the training objects (every
 ``--every``-th of ``train``, fresh samples), scored under ``strict``. The pick is the setting
 with the highest success with penetration at most 3 mm (the README's headline number), then
 the highest success (for the cVAE, then the fewest adaptation steps); the first of equals
-in the grid wins. Results are kept under ``--out`` (a rerun resumes) and printed as a
-table; ``--write`` stores the picks in ``policies/checkpoints/defaults.json``.
+in the grid wins. Results are kept under ``--out`` by setting tag (a rerun resumes; use
+one ``--out`` per checkpoint, since the cache is not keyed by it) and printed as a table; ``--write`` stores the picks in ``policies/checkpoints/defaults.json``.
 
     python scripts/tune_generators.py [--only diffusion|cvae] --diffusion CKPT --cvae CKPT [CKPT ...] [--n-per-object 16] [--every 6] [--write]
 """

@@ -38,8 +38,9 @@ def test_a_family_repeats_with_its_seed(family):
 
 def test_low_poses_sit_low_beside_the_obstacles_and_point_down():
     cfg = ProblemConfig()
-    for family in ("beside", "between"):
-        arm, problems, _ = _problems(1, family)
+    for sid, family in ((1, "beside"), (2, "between")):
+        arm, problems, _ = _problems(sid, family)
+        assert len(problems) == 3, family
         centres = np.array([o.pos[:2] for o in arm.scene.obstacles])
         radii = np.array([o.footprint for o in arm.scene.obstacles])
         for p in problems:

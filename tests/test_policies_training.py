@@ -88,15 +88,19 @@ def test_weight_averaging_and_rate_decay_resume_and_ship_the_average(one_object,
     assert "raw_model" not in kept and torch.equal(kept["model"][name], a["model"][name])
 
 
-def test_the_average_follows_its_closed_form(one_object, tmp_path):
-    # with d = 0.5 over 2 steps: w_ema = 0.5 w_1 + 0.5 w_2 (the first update copies w_1)
-    train(one_object, tmp_path / "one.pt", TINY, steps=1, batch=8, progress=False, lr=1e-2, ema=0.5)
-    train(one_object, tmp_path / "two.pt", TINY, steps=2, batch=8, progress=False, lr=1e-2, ema=0.5)
+def test_the_average_and_the_rate_follow_their_closed_forms(one_object, tmp_path):
+    # d = 0.9 over 2 steps: w_ema = 0.9 w_1 + 0.1 w_2 (the first update copies w_1)
+    train(one_object, tmp_path / "one.pt", TINY, steps=1, batch=8, progress=False, lr=1e-2, ema=0.9)
+    train(one_object, tmp_path / "two.pt", TINY, steps=2, batch=8, progress=False, lr=1e-2, ema=0.9)
     one, two = checkpoint.load(tmp_path / "one.pt", KIND), checkpoint.load(tmp_path / "two.pt", KIND)
     for k, v in two["model"].items():
         if v.dtype.is_floating_point:
-            want = 0.5 * one["raw_model"][k] + 0.5 * two["raw_model"][k]
+            want = 0.9 * one["raw_model"][k] + 0.1 * two["raw_model"][k]
             assert torch.allclose(v, want, atol=1e-6), k
+    # the cosine rate at the last of 4 steps (k = 3): lr (1 + cos(3 pi / 4)) / 2
+    train(one_object, tmp_path / "lr.pt", TINY, steps=4, batch=8, progress=False, lr=1e-2, lr_decay="cosine")
+    rate = checkpoint.load(tmp_path / "lr.pt", KIND)["optimizer"]["param_groups"][0]["lr"]
+    assert rate == pytest.approx(1e-2 * (1 + np.cos(3 * np.pi / 4)) / 2, rel=1e-12)
 
 
 def test_bad_checkpoints_fail_in_one_line(one_object, tmp_path):
@@ -110,6 +114,11 @@ def test_bad_checkpoints_fail_in_one_line(one_object, tmp_path):
     with pytest.raises(checkpoint.CheckpointError, match="cannot be read") as e:
         checkpoint.load(tmp_path / "bad.pt", KIND)
     assert "\n" not in str(e.value)
+    old = checkpoint.load(tmp_path / "m.pt", KIND)
+    old.pop("options"), old.pop("version")
+    checkpoint.save(tmp_path / "old.pt", old)  # a checkpoint from before the options were recorded
+    with pytest.raises(checkpoint.CheckpointError, match="other options"):
+        train(one_object, tmp_path / "old.pt", TINY, steps=4, batch=4, progress=False, ema=0.9)
     with pytest.raises(checkpoint.CheckpointError, match="other data or another configuration"):
         train(one_object, tmp_path / "m.pt", DiffusionConfig(width=16, tokens=8, layers=1, heads=2, T=20,
                                                               n_points=256), steps=4, progress=False)

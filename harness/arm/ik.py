@@ -120,9 +120,10 @@ class GoalIK:
         return IKResult(q7, *err, None)
 
     def solve(self, pos: np.ndarray, quat: np.ndarray, rng: np.random.Generator) -> IKResult:
-        """Try from HOME; then from the solution for the same pose ``approach_height_m`` higher
-        (a low goal among obstacles is reached from above, not through them); then from
-        ``restarts`` random seeds around HOME."""
+        """Try from HOME; then, for a goal below ``approach_height_m``, from the solution for the
+        same pose raised to that height (z = ``approach_height_m``, absolute), so that a low goal
+        among obstacles is reached from above, not through them; then from ``restarts`` random
+        seeds around HOME."""
         c = self.config
         last = self.solve_from(pos, quat, HOME)
         if last.reason is None:

@@ -1,6 +1,9 @@
 """Start/goal problems: end-effector poses drawn by family, solved by IK.
 
-Each problem draws its family from ``ProblemConfig.mix`` (weights), then both poses:
+Each attempt at a problem draws its family from ``ProblemConfig.mix`` (weights), then both
+poses; a rejected attempt is not retried in its family, so the families' shares among the
+kept problems are the weights times each family's yield (``clutter-make`` datasets record
+each problem's family):
 
 open     Above the clutter. A pose is the forward kinematics of a uniformly random
          configuration, kept if the end effector lies in the workspace box, at least
@@ -193,7 +196,7 @@ class LowPoseSampler:
 
     def beside(self, rng: np.random.Generator, y_sign: float = 0.0) -> np.ndarray | None:
         c = self.config
-        for _ in range(c.max_draws // 100):
+        for _ in range(max(1, c.max_draws // 100)):
             k = int(rng.integers(len(self.radii))) if len(self.radii) else None
             if k is None:
                 return None
@@ -213,7 +216,7 @@ class LowPoseSampler:
         pairs = self.gaps()
         if not pairs:
             return None
-        for _ in range(self.config.max_draws // 100):
+        for _ in range(max(1, self.config.max_draws // 100)):
             i, j = pairs[int(rng.integers(len(pairs)))]
             u = self.centres[j] - self.centres[i]
             length = float(np.linalg.norm(u))
@@ -225,12 +228,15 @@ class LowPoseSampler:
                 return self._pose(xy, rng, float(np.arctan2(u[1], u[0])))
         return None
 
+    def tall(self) -> list[int]:
+        return [k for k, o in enumerate(self.arm.scene.obstacles) if o.top >= self.config.tall_top]
+
     def across(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray] | None:
         c = self.config
-        tall = [k for k, o in enumerate(self.arm.scene.obstacles) if o.top >= c.tall_top]
+        tall = self.tall()
         if not tall:
             return None
-        for _ in range(c.max_draws // 100):
+        for _ in range(max(1, c.max_draws // 100)):
             k = tall[int(rng.integers(len(tall)))]
             bearing = rng.uniform(-np.pi, np.pi)
             poses = []
@@ -250,12 +256,14 @@ def draw_poses(family: str, open_sampler: PoseSampler, low: LowPoseSampler,
     if family == "open":
         return open_sampler.sample(rng), open_sampler.sample(rng)
     if family == "across":
+        if not low.tall():
+            return f"across: no obstacle {low.config.tall_top} m tall"
         pair = low.across(rng)
-        return pair if pair is not None else f"across: no free pose beside an obstacle {low.config.tall_top} m tall"
+        return pair if pair is not None else "across: no free pair of poses beside a tall obstacle"
     draw = low.beside if family == "beside" else low.between
     goal = draw(rng, y_sign=float(rng.choice([-1.0, 1.0])))
     if goal is None:
-        return f"{family}: no free pose in the scene"
+        return f"{family}: no free pose in the scene"  # for between: no gap of the width, or none free
     start = draw(rng, y_sign=-float(np.sign(goal[1])))
     return (start, goal) if start is not None else f"{family}: no free start on the goal's opposite side"
 
