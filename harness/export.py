@@ -43,10 +43,24 @@ def _write(spec: mujoco.MjSpec, out: Path) -> Path:
         mesh.file = str(dst.resolve())
     spec.meshdir = ""
     # MuJoCo writes the files it can open; the folder then gets paths relative to itself.
-    xml = spec.to_xml().replace(str(assets.resolve()) + "/", "assets/")
+    xml = _full_precision_keys(spec, spec.to_xml().replace(str(assets.resolve()) + "/", "assets/"))
     path = out / "scene.xml"
     path.write_text(xml)
     return path
+
+
+def _full_precision_keys(spec: mujoco.MjSpec, xml: str) -> str:
+    """``xml`` with each keyframe's vectors written to 17 digits: MuJoCo writes 6, which moves
+    a link of the exported arm by microns from the state it was exported in."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(xml)
+    for el in root.iter("key"):
+        key = spec.key(el.get("name"))
+        for attr in ("qpos", "qvel", "act", "ctrl", "mpos", "mquat"):
+            if el.get(attr) is not None:
+                el.set(attr, " ".join(f"{float(v):.17g}" for v in np.asarray(getattr(key, attr)).ravel()))
+    return ET.tostring(root, encoding="unicode") + "\n"
 
 
 def export_grasp(grasps: str | Path, row: int, out: str | Path, protocol, hand: str | None = None) -> Path:
