@@ -25,7 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from harness.arm.collision import CollisionChecker
-from harness.arm.dataset import load_problems, load_scene, make_dataset, scene_ids
+from harness.arm.dataset import load_problems, load_scene, make_dataset, scene_dir, scene_ids
+from harness.arm.expert import path_is_valid
 from harness.arm.evaluate import evaluate_planner
 from harness.arm.problems import ProblemConfig, parse_mix
 from harness.arm.scene import ArmModel
@@ -38,8 +39,7 @@ def line_blocked_share(root: Path, step_rad: float = 0.02) -> float:
     for sid in scene_ids(root, "all"):
         checker = CollisionChecker(ArmModel.build(load_scene(root, sid)[0]))
         for p in load_problems(root, sid):
-            n = int(np.ceil(np.linalg.norm(p.q_goal - p.q_start) / step_rad)) + 1
-            blocked += any(not checker.is_valid(p.q_start + (p.q_goal - p.q_start) * t) for t in np.linspace(0, 1, n))
+            blocked += not path_is_valid(checker, np.stack([p.q_start, p.q_goal]), step_rad)
             total += 1
     return blocked / total if total else float("nan")
 
@@ -71,7 +71,7 @@ def main() -> None:
                   f"{s['collision_rate']:.3f} | {s['n_problems']} |", flush=True)
         reasons = collections.Counter()
         for sid in scene_ids(root, "all"):
-            doc = json.loads((root / "scenes" / f"{sid:04d}" / "problems.json").read_text())
+            doc = json.loads((scene_dir(root, sid) / "problems.json").read_text())
             reasons.update(r.split(":")[0] + ": " + " ".join(r.split(":")[1].split()[:2]) if ":" in r else r
                            for r in doc["rejected"])
         notes.append(f"- {family}: straight line blocked in {line_blocked_share(root):.1%} of problems; "

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from harness.arm.collision import CollisionChecker
-from harness.arm.expert import Expert, seed_process
+from harness.arm.expert import Expert, path_is_valid, seed_process
 from harness.arm.ik import GoalIK
 from harness.arm.problems import FAMILIES, ProblemConfig, down_quat, make_problems, parse_mix
 from harness.arm.scene import ArmModel, make_scene
@@ -21,11 +21,6 @@ def _problems(sid: int, family: str, n: int = 3):
     arm = ArmModel.build(make_scene(sid))
     return arm, *make_problems(arm, n, np.random.default_rng([0, sid, 1]), ik=GoalIK(arm),
                                config=ProblemConfig(mix=((family, 1.0),)))
-
-
-def _line_blocked(checker: CollisionChecker, q0: np.ndarray, q1: np.ndarray, step_rad: float = 0.02) -> bool:
-    n = int(np.ceil(np.linalg.norm(q1 - q0) / step_rad)) + 1
-    return any(not checker.is_valid(q0 + (q1 - q0) * t) for t in np.linspace(0.0, 1.0, n))
 
 
 @pytest.mark.parametrize("family", LOW)
@@ -73,7 +68,7 @@ def test_families_among_the_obstacles_block_the_straight_line_and_the_expert_sol
             path, reason = expert.plan(p.q_start, p.q_goal)
             assert path is not None, reason
             total += 1
-            blocked += _line_blocked(checker, p.q_start, p.q_goal)
+            blocked += not path_is_valid(checker, np.stack([p.q_start, p.q_goal]), 0.02)
     assert total >= 6 and blocked >= total // 2
 
 

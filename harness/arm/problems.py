@@ -194,14 +194,18 @@ class LowPoseSampler:
     def _pose(self, xy: np.ndarray, rng: np.random.Generator, radial_rad: float) -> np.ndarray:
         return np.concatenate([xy, [rng.uniform(*self.config.low_z)], self._orient(rng, radial_rad)])
 
+    def _outside(self, k: int, bearing_rad: float, rng: np.random.Generator) -> np.ndarray:
+        """A point ``side_gap`` outside obstacle ``k``'s footprint, at ``bearing_rad`` from its centre."""
+        r = self.radii[k] + rng.uniform(*self.config.side_gap)
+        return self.centres[k] + r * np.array([np.cos(bearing_rad), np.sin(bearing_rad)])
+
     def beside(self, rng: np.random.Generator, y_sign: float = 0.0) -> np.ndarray | None:
-        c = self.config
-        for _ in range(max(1, c.max_draws // 100)):
-            k = int(rng.integers(len(self.radii))) if len(self.radii) else None
-            if k is None:
-                return None
+        if not len(self.radii):
+            return None
+        for _ in range(max(1, self.config.max_draws // 100)):
+            k = int(rng.integers(len(self.radii)))
             bearing = rng.uniform(-np.pi, np.pi)
-            xy = self.centres[k] + (self.radii[k] + rng.uniform(*c.side_gap)) * np.array([np.cos(bearing), np.sin(bearing)])
+            xy = self._outside(k, bearing, rng)
             if self._free(xy, (k,), y_sign):
                 return self._pose(xy, rng, bearing)
         return None
@@ -241,7 +245,7 @@ class LowPoseSampler:
             bearing = rng.uniform(-np.pi, np.pi)
             poses = []
             for b in (bearing, bearing + np.pi + rng.uniform(-c.across_spread_rad, c.across_spread_rad)):
-                xy = self.centres[k] + (self.radii[k] + rng.uniform(*c.side_gap)) * np.array([np.cos(b), np.sin(b)])
+                xy = self._outside(k, b, rng)
                 if not self._free(xy, (k,), 0.0):
                     break
                 poses.append(self._pose(xy, rng, b))
