@@ -167,18 +167,28 @@ def cmd_clutter_make(args) -> int:
 
 def cmd_plan_eval(args) -> int:
     import dataclasses
+    from pathlib import Path
 
     from harness.arm.evaluate import evaluate_planner
     from harness.arm.execute import ExecConfig
 
+    params = _params(args.param)
+    exec_keys = {f.name for f in dataclasses.fields(ExecConfig)}
+    options = {k: v for k, v in params.items() if k not in exec_keys}  # the planner's own parameters
+    if args.checkpoint is not None:
+        options["checkpoint"] = str(Path(args.checkpoint).resolve())
     try:
-        config = dataclasses.replace(ExecConfig(), **_params(args.param))
+        config = dataclasses.replace(ExecConfig(), **{k: v for k, v in params.items() if k in exec_keys})
     except TypeError as e:
         raise InputError(f"bad --param: {e}") from None
     if (args.planner is None) == (args.policy is None):
         raise InputError("give either --planner or --policy")
-    s = evaluate_planner(args.planner or args.policy, args.scenes, args.split, args.out, config=config, workers=args.workers,
-                         problems_per_scene=args.problems_per_scene, progress=not args.quiet)
+    try:
+        s = evaluate_planner(args.planner or args.policy, args.scenes, args.split, args.out, config=config,
+                             workers=args.workers, problems_per_scene=args.problems_per_scene,
+                             progress=not args.quiet, planner_options=options)
+    except ValueError as e:  # a bad planner option or checkpoint (CheckpointError is a ValueError)
+        raise InputError(" ".join(str(e).split())) from None
     keys = ("n_problems", "n_invalid", "n_unstable", "success_rate", "reach_rate", "mean_steps", "collision_rate",
             "penetrating_collision_rate", "self_collision_rate", "max_penetration_mm", "max_contact_force_n", "mean_path_length_rad",
             "final_ee_position_error_mm", "planning_time_ms_per_step")
@@ -353,7 +363,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     pe = sub.add_parser("plan-eval", help="score a planner by closed-loop execution",
                         description="Run a planner (built in, module:factory, or a TensorDict policy) on every problem of a split in closed loop and write one row per problem and a summary: success (reached, no collision), reach rate, collisions, steps, path length. Reruns resume.")
-    pe.add_argument("--planner", default=None, help="l2, ompl, replay, or module:factory")
+    pe.add_argument("--planner", default=None,
+                    help="l2, goal, ompl, replay, diffusion, diffusion_no_guidance, bc, or module:factory")
+    pe.add_argument("--checkpoint", default=None, help="diffusion/bc: a checkpoint other than the shipped one")
     pe.add_argument("--policy", default=None, metavar="MODULE:FACTORY",
                     help="a TensorDict module honouring the FrankaClutterEnv keys (harness.contract)")
     pe.add_argument("--scenes", required=True, help="dataset directory from clutter-make")
@@ -361,7 +373,8 @@ def build_parser() -> argparse.ArgumentParser:
     pe.add_argument("--out", required=True, help="results directory (reruns resume)")
     pe.add_argument("--problems-per-scene", type=int, default=None, help="first N problems of each scene")
     pe.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
-                    help="override an execution parameter, e.g. --param max_steps=300")
+                    help="an execution parameter (e.g. max_steps=300) or a learned planner's (e.g. "
+                         "fixed_frames=15, planning_scale=0.2, ddim_steps=10); repeatable")
     pe.add_argument("--workers", type=int, default=1, help="parallel worker processes")
     pe.add_argument("--quiet", action="store_true", help="no progress bar")
     pe.set_defaults(fn=cmd_plan_eval)

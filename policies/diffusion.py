@@ -20,6 +20,12 @@ Dhariwal 2021, abar_t = f(t) / f(0), f(t) = cos^2((t / T + s) / (1 + s) pi / 2),
 Guidance (SceneDiffuser's optimisation guidance): a function ``phi(x_0_hat or x_t, t)`` of the
 batch, to be minimised; the step adds -lambda var_t grad phi to the mean, the gradient clipped
 per sample to ``clip`` in norm, on the steps whose t lies in ``window``.
+
+Inpainting (planning with a fixed history): ``fixed = (mask, values)`` holds the entries where
+``mask`` (D,) is true at ``values`` (B, D), in x_T and after every step, so the model always
+sees them clean and the sample keeps them exactly. ``eps_loss`` takes the same kind of mask per
+sample, (B, D): those entries stay clean in x_t and are left out of the loss, so a model learns
+to complete a partly known sample.
 """
 
 from __future__ import annotations
@@ -129,37 +135,46 @@ def _guided_shift(g: Guidance, x: torch.Tensor, t: torch.Tensor, var: torch.Tens
 Bounds = tuple[torch.Tensor, torch.Tensor]  # (D,) lower and upper bounds of x_0
 
 
+Fixed = tuple[torch.Tensor, torch.Tensor]  # (D,) bool mask and (B, D) values it holds
+
+
 def _clip(x0: torch.Tensor, bounds: Bounds | None) -> torch.Tensor:
     return x0 if bounds is None else torch.maximum(torch.minimum(x0, bounds[1]), bounds[0])
+
+
+def _hold(x: torch.Tensor, fixed: Fixed | None) -> torch.Tensor:
+    return x if fixed is None else torch.where(fixed[0], fixed[1].to(x.dtype), x)
 
 
 @torch.no_grad()
 def sample_ddpm(model: EpsModel, sched: Schedule, shape: tuple[int, int], generator: torch.Generator,
                 guidance: Guidance | None = None, dtype: torch.dtype = torch.float32,
-                x0_bounds: Bounds | None = None) -> torch.Tensor:
+                x0_bounds: Bounds | None = None, fixed: Fixed | None = None) -> torch.Tensor:
     """Ancestral sampling from N(0, I) over all T steps; ``x0_bounds`` clips each step's
-    estimate of x_0 (Ho et al.'s clipping of the denoised sample, to a box)."""
-    x = torch.randn(shape, generator=generator, dtype=dtype)
+    estimate of x_0 (Ho et al.'s clipping of the denoised sample, to a box); ``fixed`` holds
+    entries (inpainting)."""
+    x = _hold(torch.randn(shape, generator=generator, dtype=dtype), fixed)
     for step in reversed(range(sched.T)):
         t = torch.full((shape[0],), step, dtype=torch.long)
         eps = model(x, t)
         mean, var = sched.posterior(x, _clip(sched.x0_from_eps(x, t, eps), x0_bounds), t)
         if guidance is not None and guidance.window[0] <= step < guidance.window[1]:
             mean = mean + _guided_shift(guidance, mean, t, var)
-        x = mean + (var.sqrt() * torch.randn(shape, generator=generator, dtype=dtype) if step > 0 else 0.0)
+        x = _hold(mean + (var.sqrt() * torch.randn(shape, generator=generator, dtype=dtype) if step > 0 else 0.0),
+                  fixed)
     return x
 
 
 @torch.no_grad()
 def sample_ddim(model: EpsModel, sched: Schedule, shape: tuple[int, int], generator: torch.Generator,
                 steps: int = 10, guidance: Guidance | None = None, dtype: torch.dtype = torch.float32,
-                x0_bounds: Bounds | None = None) -> torch.Tensor:
+                x0_bounds: Bounds | None = None, fixed: Fixed | None = None) -> torch.Tensor:
     """Deterministic DDIM (eta = 0) on ``steps`` evenly spaced timesteps; a clipped x_0
     estimate gives the step its eps back, eps = (x_t - sqrt(abar_t) x_0) / sqrt(1 - abar_t).
     Guidance shifts the x_0 estimate, with 1 - abar_t in place of the posterior variance; the
-    shifted x_0 is not clipped again."""
+    shifted x_0 is not clipped again. ``fixed`` holds entries (inpainting)."""
     grid = torch.linspace(sched.T - 1, 0, steps).round().long().unique_consecutive().tolist()
-    x = torch.randn(shape, generator=generator, dtype=dtype)
+    x = _hold(torch.randn(shape, generator=generator, dtype=dtype), fixed)
     abar = sched.abar.to(dtype)
     for i, step in enumerate(grid):
         t = torch.full((shape[0],), step, dtype=torch.long)
@@ -173,14 +188,21 @@ def sample_ddim(model: EpsModel, sched: Schedule, shape: tuple[int, int], genera
             x0 = x0 + _guided_shift(guidance, x0, t, var)
         if i + 1 < len(grid):
             s = grid[i + 1]
-            x = abar[s].sqrt() * x0 + (1 - abar[s]).sqrt() * eps
+            x = _hold(abar[s].sqrt() * x0 + (1 - abar[s]).sqrt() * eps, fixed)
         else:
-            x = x0
+            x = _hold(x0, fixed)
     return x
 
 
-def eps_loss(model: EpsModel, sched: Schedule, x_0: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
-    """The DDPM training loss: E ||eps - model(q_sample(x_0, t, eps), t)||^2, t uniform."""
+def eps_loss(model: EpsModel, sched: Schedule, x_0: torch.Tensor, generator: torch.Generator,
+             fixed_mask: torch.Tensor | None = None) -> torch.Tensor:
+    """The DDPM training loss: E ||eps - model(q_sample(x_0, t, eps), t)||^2, t uniform; with
+    ``fixed_mask`` (B, D), those entries of x_t are x_0's and the mean runs over the others."""
     t = torch.randint(0, sched.T, (x_0.shape[0],), generator=generator)
     eps = torch.randn(x_0.shape, generator=generator, dtype=x_0.dtype)
-    return ((model(sched.q_sample(x_0, t, eps), t) - eps) ** 2).mean()
+    x_t = sched.q_sample(x_0, t, eps)
+    if fixed_mask is None:
+        return ((model(x_t, t) - eps) ** 2).mean()
+    err = (model(torch.where(fixed_mask, x_0, x_t), t) - eps) ** 2
+    free = (~fixed_mask).to(err.dtype)
+    return (err * free).sum() / free.sum().clamp_min(1.0)

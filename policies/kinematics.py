@@ -1,10 +1,12 @@
-"""Differentiable forward kinematics of a hand, in torch, from the hand's own MJCF.
+"""Differentiable forward kinematics of a hand or of the Franka arm, in torch, from its own MJCF.
 
-Built from ``harness.handmodel.hand_description``: the compiled model's body tree
+``TreeKinematics`` walks a compiled model's body tree
 (``body_parentid``, ``body_pos``, ``body_quat``), its joints (``jnt_type``, ``jnt_pos``,
-``jnt_axis``, ``qpos0``) and its collision geoms with their surface samples. For a batch of
-grasp vectors [t (3) | rot6d (6) | q (J)] it gives every body's pose and the hand's surface
-points (and normals) in the object frame, following ``mj_kinematics``:
+``jnt_axis``, ``qpos0``), following ``mj_kinematics``. ``HandKinematics`` (from
+``harness.api.hand_description``) takes grasp vectors [t (3) | rot6d (6) | q (J)] and gives every
+body's pose and the hand's surface points (and normals) in the object frame; ``ArmKinematics``
+(from ``harness.api.arm_description``) takes the arm's 7 joints and gives its links' poses and
+collision spheres in the scene frame:
 
     x_b = x_parent + R_parent p_b,     R_b = R_parent R(quat_b)
     hinge j:  anchor = x_b + R_b a_j;  R_b <- R_b Rot(axis_j, q_j - q0_j);  x_b = anchor - R_b a_j
@@ -18,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from harness.api import HandDescription, quat_to_matrix
+from harness.api import ArmDescription, HandDescription, quat_to_matrix
 
 _HINGE, _SLIDE = 3, 2  # mjtJoint values
 
@@ -42,20 +44,26 @@ def _axis_angle(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
     return eye + s * K + (1 - c) * (K @ K)
 
 
-class HandKinematics(torch.nn.Module):
-    def __init__(self, desc: HandDescription, dtype: torch.dtype = torch.float64):
+class TreeKinematics(torch.nn.Module):
+    """FK of the subtree of ``model`` below (and including) ``root_body``; joints in
+    ``joint_ids`` read their angle from the joint vector (in that order), joints in ``fixed``
+    are held at the given value, and any other joint of the subtree is refused."""
+
+    def __init__(self, model, root_body: int, joint_ids, fixed: dict[int, float] | None = None,
+                 dtype: torch.dtype = torch.float64, what: str = "model"):
         super().__init__()
-        m = desc.model
-        self.desc, self.dtype = desc, dtype
-        grasp_index = {int(j): k for k, j in enumerate(desc.joint_ids)}
-        hand = {desc.mount_body}
+        m, fixed = model, dict(fixed or {})
+        self.dtype = dtype
+        index = {int(j): k for k, j in enumerate(joint_ids)}
+        tree = {root_body}
         for b in range(m.nbody):  # bodies come after their parents
-            if int(m.body_parentid[b]) in hand and b != desc.mount_body:
-                hand.add(b)
-        self.bodies = sorted(hand)
-        slot = {b: i for i, b in enumerate(self.bodies)}
-        self._parent = [slot.get(int(m.body_parentid[b]), -1) for b in self.bodies]
+            if int(m.body_parentid[b]) in tree and b != root_body:
+                tree.add(b)
+        self.bodies = sorted(tree)
+        self.slot = {b: i for i, b in enumerate(self.bodies)}
+        self._parent = [self.slot.get(int(m.body_parentid[b]), -1) for b in self.bodies]
         t = lambda a: torch.as_tensor(np.asarray(a), dtype=dtype)  # noqa: E731
+        self._t = t
         self._pos = [t(m.body_pos[b]) for b in self.bodies]
         self._rot = [t(quat_to_matrix(m.body_quat[b])) for b in self.bodies]
         self._joints = []
@@ -64,36 +72,28 @@ class HandKinematics(torch.nn.Module):
             for j in range(int(m.body_jntadr[b]), int(m.body_jntadr[b]) + int(m.body_jntnum[b])):
                 kind = int(m.jnt_type[j])
                 if kind not in (_HINGE, _SLIDE):
-                    raise ValueError(f"{desc.name}: joint {m.joint(j).name} is neither a hinge nor a slide")
-                if j not in grasp_index:
-                    raise ValueError(f"{desc.name}: joint {m.joint(j).name} is not in the grasp vector")
-                js.append((kind, grasp_index[j], t(m.jnt_pos[j]), t(m.jnt_axis[j]), float(m.qpos0[m.jnt_qposadr[j]])))
+                    raise ValueError(f"{what}: joint {m.joint(j).name} is neither a hinge nor a slide")
+                if j not in index and j not in fixed:
+                    raise ValueError(f"{what}: joint {m.joint(j).name} is not in the joint vector")
+                k = index.get(j, None)
+                js.append((kind, k, fixed.get(j, 0.0), t(m.jnt_pos[j]), t(m.jnt_axis[j]),
+                           float(m.qpos0[m.jnt_qposadr[j]])))
             self._joints.append(js)
-        T = np.linalg.inv(desc.T_mount_root)
-        self._R_root_mount, self._p_root_mount = t(T[:3, :3]), t(T[:3, 3])
-        self._geom_slot = [slot[g.body_id] for g in desc.geoms]
-        self._geom_pos = [t(m.geom_pos[g.geom_id]) for g in desc.geoms]
-        self._geom_rot = [t(quat_to_matrix(m.geom_quat[g.geom_id])) for g in desc.geoms]
-        self._pts = [t(g.points) for g in desc.geoms]
-        self._nrm = [t(g.normals) for g in desc.geoms]
 
-    def bodies_world(self, grasp: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Body positions (B, nb, 3) and rotations (B, nb, 3, 3), in ``self.bodies`` order."""
-        g = grasp.to(self.dtype)
-        R_root, t_root = rot6d_to_matrix(g[:, 3:9]), g[:, :3]
-        q = g[:, 9:]
-        R_mount = R_root @ self._R_root_mount
-        p_mount = t_root + (R_root @ self._p_root_mount)
+    def chain(self, q: torch.Tensor, R_root: torch.Tensor, p_root: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Body positions (B, nb, 3) and rotations (B, nb, 3, 3), in ``self.bodies`` order, for
+        joints ``q`` (B, J) and the root body's parent frame at (``R_root``, ``p_root``)."""
         Rs, ps = [], []
         for i, _ in enumerate(self.bodies):
             par = self._parent[i]
             if par < 0:
-                R, p = R_mount, p_mount
+                R = (R_root @ self._rot[i]).expand(q.shape[0], 3, 3)
+                p = (p_root + R_root @ self._pos[i]).expand(q.shape[0], 3)
             else:
                 R = Rs[par] @ self._rot[i]
                 p = ps[par] + Rs[par] @ self._pos[i]
-            for kind, k, anchor_local, axis, q0 in self._joints[i]:
-                angle = q[:, k] - q0
+            for kind, k, held, anchor_local, axis, q0 in self._joints[i]:
+                angle = (q[:, k] if k is not None else torch.full(q.shape[:1], held, dtype=q.dtype)) - q0
                 if kind == _HINGE:
                     anchor = p + R @ anchor_local
                     R = R @ _axis_angle(axis, angle)
@@ -103,6 +103,30 @@ class HandKinematics(torch.nn.Module):
             Rs.append(R)
             ps.append(p)
         return torch.stack(ps, 1), torch.stack(Rs, 1)
+
+
+class HandKinematics(TreeKinematics):
+    def __init__(self, desc: HandDescription, dtype: torch.dtype = torch.float64):
+        super().__init__(desc.model, desc.mount_body, desc.joint_ids, dtype=dtype, what=desc.name)
+        m, t = desc.model, self._t
+        self.desc = desc
+        # The mount body's own pose is the mocap pose; the chain starts from it.
+        self._pos[0], self._rot[0] = torch.zeros(3, dtype=dtype), torch.eye(3, dtype=dtype)
+        T = np.linalg.inv(desc.T_mount_root)
+        self._R_root_mount, self._p_root_mount = t(T[:3, :3]), t(T[:3, 3])
+        self._geom_slot = [self.slot[g.body_id] for g in desc.geoms]
+        self._geom_pos = [t(m.geom_pos[g.geom_id]) for g in desc.geoms]
+        self._geom_rot = [t(quat_to_matrix(m.geom_quat[g.geom_id])) for g in desc.geoms]
+        self._pts = [t(g.points) for g in desc.geoms]
+        self._nrm = [t(g.normals) for g in desc.geoms]
+
+    def bodies_world(self, grasp: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Body positions (B, nb, 3) and rotations (B, nb, 3, 3), in ``self.bodies`` order."""
+        g = grasp.to(self.dtype)
+        R_root, t_root = rot6d_to_matrix(g[:, 3:9]), g[:, :3]
+        R_mount = R_root @ self._R_root_mount
+        p_mount = t_root + (R_root @ self._p_root_mount)
+        return self.chain(g[:, 9:], R_mount, p_mount)
 
     def geoms_world(self, grasp: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
         """Each collision geom's position (B, 3) and rotation (B, 3, 3), in ``desc.geoms`` order."""
@@ -117,3 +141,56 @@ class HandKinematics(torch.nn.Module):
             pts.append(p[:, None, :] + lp @ R.transpose(1, 2))
             nrm.append(ln @ R.transpose(1, 2))
         return torch.cat(pts, 1), torch.cat(nrm, 1)
+
+
+def fit_spheres(points: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` spheres (centres (n, 3), radii (n,)) covering ``points`` (P, 3) of one body: the
+    points split into ``n`` slices of equal count along their principal axis; each sphere is
+    centred on its slice's bounding-box centre with the radius that reaches its farthest
+    point, so every point lies in some sphere (a conservative model of the body)."""
+    c = points.mean(0)
+    axis = np.linalg.svd(points - c, full_matrices=False)[2][0]
+    order = np.argsort((points - c) @ axis, kind="stable")
+    centres, radii = [], []
+    for part in np.array_split(order, n):
+        p = points[part]
+        centre = (p.min(0) + p.max(0)) / 2
+        centres.append(centre)
+        radii.append(np.sqrt(((p - centre) ** 2).sum(1)).max())
+    return np.asarray(centres), np.asarray(radii)
+
+
+class ArmKinematics(TreeKinematics):
+    """FK of the Franka arm from ``harness.api.arm_description``: joints (B, 7) -> every
+    link's pose in the scene (base) frame, and the arm's collision spheres, ``spheres_per_body``
+    fitted to each moving link's collision-geom samples (``fit_spheres``)."""
+
+    def __init__(self, desc: ArmDescription, spheres_per_body: int = 4, dtype: torch.dtype = torch.float64):
+        m = desc.model
+        super().__init__(m, desc.base_body, desc.joint_ids, desc.fixed_qpos, dtype=dtype, what="franka")
+        t = self._t
+        self.desc = desc
+        self._R0, self._p0 = torch.eye(3, dtype=dtype), torch.zeros(3, dtype=dtype)
+        per_body: dict[int, list[np.ndarray]] = {}
+        for g in desc.geoms:
+            R = quat_to_matrix(m.geom_quat[g.geom_id])
+            per_body.setdefault(g.body_id, []).append(g.points @ R.T + m.geom_pos[g.geom_id])
+        slots, centres, radii = [], [], []
+        for b in sorted(per_body):
+            c, r = fit_spheres(np.concatenate(per_body[b]), spheres_per_body)
+            slots += [self.slot[b]] * len(r)
+            centres.append(c)
+            radii.append(r)
+        self.sphere_slot = torch.as_tensor(slots, dtype=torch.long)
+        self.sphere_local = t(np.concatenate(centres))  # (S, 3) in the body frames
+        self.sphere_radius = t(np.concatenate(radii))  # (S,)
+
+    def bodies_world(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Body positions (B, nb, 3) and rotations (B, nb, 3, 3), in ``self.bodies`` order."""
+        return self.chain(q.to(self.dtype), self._R0, self._p0)
+
+    def spheres(self, q: torch.Tensor) -> torch.Tensor:
+        """Collision-sphere centres (B, S, 3) in the scene frame; radii in ``sphere_radius``."""
+        ps, Rs = self.bodies_world(q)
+        s = self.sphere_slot
+        return ps[:, s] + (Rs[:, s] @ self.sphere_local[None, :, :, None])[..., 0]

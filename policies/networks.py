@@ -36,21 +36,21 @@ def farthest_points(xyz: torch.Tensor, m: int) -> torch.Tensor:
 
 
 class ObjectEncoder(nn.Module):
-    def __init__(self, width: int = 128, n_tokens: int = 32):
+    def __init__(self, width: int = 128, n_tokens: int = 32, in_dim: int = 6):
         super().__init__()
         self.n_tokens = n_tokens
-        self.point_mlp = nn.Sequential(nn.Linear(6, 64), nn.GELU(), nn.Linear(64, 128), nn.GELU(), nn.Linear(128, width))
+        self.point_mlp = nn.Sequential(nn.Linear(in_dim, 64), nn.GELU(), nn.Linear(64, 128), nn.GELU(), nn.Linear(128, width))
         self.centre = nn.Sequential(nn.Linear(3, width), nn.GELU(), nn.Linear(width, width))
         self.out = nn.LayerNorm(width)
 
     def group(self, cloud: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Token centres (M, 3) and each point's token (N,), for one cloud (N, 6)."""
+        """Token centres (M, 3) and each point's token (N,), for one cloud (N, in_dim), xyz first."""
         xyz = cloud[:, :3]
         centres = xyz[farthest_points(xyz, self.n_tokens)]
         return centres, torch.cdist(xyz, centres).argmin(-1)
 
     def forward(self, clouds: torch.Tensor, groups: list[tuple[torch.Tensor, torch.Tensor]]) -> torch.Tensor:
-        """Tokens (K, M, width) of K distinct clouds (K, N, 6) with their ``group`` outputs."""
+        """Tokens (K, M, width) of K distinct clouds (K, N, in_dim) with their ``group`` outputs."""
         feats = self.point_mlp(clouds)  # (K, N, W)
         tokens = []
         for k, (centres, member) in enumerate(groups):
@@ -118,3 +118,40 @@ class PoseDenoiser(nn.Module):
         for layer in self.layers:
             h = layer(h, context if self.mode == "cross" else None)
         return self.out(h[:, :n].reshape(h.shape[0], -1))
+
+
+class TrajectoryDenoiser(nn.Module):
+    """eps for a trajectory of H frames x J joints, given a goal and scene tokens.
+
+    One token per ``chunk`` consecutive frames: a linear map of those frames' joints, their
+    extra features (the arm's link positions by FK, when given) and their fixed-frame flags,
+    plus a learned position embedding; one goal token; the timestep embedding added to every
+    token. Each layer: self-attention over the goal and trajectory tokens, cross-attention from
+    them to the scene tokens, a feed-forward layer. Out: a linear map of each trajectory token
+    to its frames' eps."""
+
+    def __init__(self, horizon: int, joints: int = 7, width: int = 128, layers: int = 4, heads: int = 4,
+                 extra: int = 0, chunk: int = 1):
+        super().__init__()
+        if horizon % chunk:
+            raise ValueError(f"horizon {horizon} is not a multiple of the frames per token ({chunk})")
+        self.horizon, self.joints, self.width, self.chunk = horizon, joints, width, chunk
+        self.frame = nn.Linear(chunk * (joints + extra + 1), width)
+        self.goal = nn.Linear(joints, width)
+        self.pos = nn.Parameter(torch.zeros(horizon // chunk + 1, width))
+        self.time = nn.Sequential(nn.Linear(width, width), ResBlock(width))
+        self.layers = nn.ModuleList(_Layer(width, heads, cross=True) for _ in range(layers))
+        self.out = nn.Sequential(nn.LayerNorm(width), nn.Linear(width, chunk * joints))
+        nn.init.normal_(self.pos, std=0.02)
+
+    def forward(self, x: torch.Tensor, t: torch.Tensor, goal: torch.Tensor, context: torch.Tensor,
+                fixed: torch.Tensor, extra: torch.Tensor | None = None) -> torch.Tensor:
+        """x (B, H, J), t (B,), goal (B, J), context (B, M, W), fixed (B, H) 0/1, extra (B, H, E)."""
+        B, H, _ = x.shape
+        feats = [x] + ([] if extra is None else [extra.to(x.dtype)]) + [fixed[..., None].to(x.dtype)]
+        frames = torch.cat(feats, -1).reshape(B, H // self.chunk, -1)
+        h = torch.cat([self.goal(goal)[:, None], self.frame(frames)], 1)
+        h = h + self.pos + self.time(timestep_embedding(t, self.width))[:, None]
+        for layer in self.layers:
+            h = layer(h, context)
+        return self.out(h[:, 1:]).reshape(B, H, self.joints)

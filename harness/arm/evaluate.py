@@ -24,6 +24,7 @@ unstable episodes, whose motion was cut short.
 from __future__ import annotations
 
 import importlib
+import json
 import sys
 from pathlib import Path
 
@@ -31,18 +32,20 @@ from tqdm import tqdm
 
 from harness.arm.dataset import DatasetError, load_dataset, load_problems, load_scene, load_trajectories, scene_ids
 from harness.arm.execute import Episode, ExecConfig, Executor
-from harness.arm.planners import PLANNERS, make_planner
+from harness.arm.planners import LEARNED, PLANNERS, make_planner
 from harness.arm.scene import ArmModel
 from harness.results import ResultStore, mean_or_none, write_json
 
 _WORKER: dict = {}
 
 
-def resolve_planner(name: str):
-    """A built-in planner name, or ``module:factory`` returning a planner (reset/act) or a
-    TensorDict module that honours the arm contract (``harness.contract``)."""
-    if name in PLANNERS:
-        return make_planner(name)
+def resolve_planner(name: str, options: dict | None = None):
+    """A built-in or learned planner name (with its ``options``), or ``module:factory`` returning
+    a planner (reset/act) or a TensorDict module that honours the arm contract (``harness.contract``)."""
+    if name in PLANNERS or name in LEARNED:
+        return make_planner(name, options)
+    if options:
+        raise ValueError(f"planner options are for the built-in and learned planners, not {name!r}")
     if ":" in name:
         mod, fn = name.split(":", 1)
         try:
@@ -58,13 +61,13 @@ def resolve_planner(name: str):
 
             return ModulePlanner(obj)
         raise ValueError(f"{name!r} returned a {type(obj).__name__}: neither a planner (reset/act) nor a TensorDict module")
-    raise ValueError(f"unknown planner {name!r}; built in: {', '.join(PLANNERS)}, or module:factory")
+    raise ValueError(f"unknown planner {name!r}; built in: {', '.join((*PLANNERS, *LEARNED))}, or module:factory")
 
 
 def _episode_task(args) -> dict:
-    root, sid, k, planner_name, cfg = args
-    if _WORKER.get("planner_name") != planner_name:
-        _WORKER.update(planner_name=planner_name, planner=resolve_planner(planner_name))
+    root, sid, k, spec, cfg = args  # spec: (planner name, its options as sorted JSON)
+    if _WORKER.get("planner_spec") != spec:
+        _WORKER.update(planner_spec=spec, planner=resolve_planner(spec[0], json.loads(spec[1])))
     key = (root, sid, tuple(sorted(cfg.items())))  # one process may score several datasets and configs
     if _WORKER.get("key") != key:
         scene, cloud = load_scene(root, sid)
@@ -83,7 +86,7 @@ SCENE_SEED_BASE = 7_919
 SCENE_CHUNK = 25  # problems per task: a killed run loses at most this many rows per worker
 
 
-def _scene_chunks(todo: list[tuple], root: str, planner: str, cfg: dict) -> list[tuple]:
+def _scene_chunks(todo: list[tuple], root: str, planner: tuple, cfg: dict) -> list[tuple]:
     """Consecutive problems of the same scene, at most ``SCENE_CHUNK`` per task."""
     out: list[tuple] = []
     for _, sid, k, _, _ in todo:
@@ -148,10 +151,14 @@ def summarize(rows: list[dict], config: ExecConfig) -> dict:
 
 def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Path,
                      config: ExecConfig = ExecConfig(), workers: int = 1, problems_per_scene: int | None = None,
-                     progress: bool = True) -> dict:
+                     progress: bool = True, planner_options: dict | None = None) -> dict:
+    """``planner_options``: ``checkpoint`` and keyword arguments of a learned planner."""
     from harness.parallel import worker_pool
 
-    per_scene_seed = getattr(resolve_planner(planner), "seeded_per_scene", False)  # fails early on a bad name
+    options = dict(planner_options or {})
+    # Built here once: a bad name, option or checkpoint fails before any work is done.
+    per_scene_seed = getattr(resolve_planner(planner, options), "seeded_per_scene", False)
+    spec = (planner, json.dumps(options, sort_keys=True))
     root = Path(scenes).resolve()
     ds = load_dataset(root)
     ids = scene_ids(root, split)
@@ -160,10 +167,10 @@ def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Pa
         n = len(load_problems(root, sid))
         load_scene(root, sid)
         load_trajectories(root, sid)
-        tasks += [(str(root), sid, k, planner, config.to_dict()) for k in range(n)][:problems_per_scene]
+        tasks += [(str(root), sid, k, spec, config.to_dict()) for k in range(n)][:problems_per_scene]
     if not tasks:
         raise DatasetError(f"split {split!r} of {root} has no problems")
-    meta = {"planner": planner, "scenes": str(root), "dataset": ds["meta"], "split": split,
+    meta = {"planner": planner, **({"planner_options": options} if options else {}), "scenes": str(root), "dataset": ds["meta"], "split": split,
             "problems_per_scene": problems_per_scene, "config": config.to_dict()}
     store = ResultStore(out, "plans.jsonl", meta)
     todo = [t for t in tasks if f"{t[1]:04d}/{t[2]:03d}" not in store]
@@ -177,7 +184,7 @@ def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Pa
             for t in tasks:
                 if t[1] in unfinished:
                     groups.setdefault(t[1], []).append(t[2])
-            scene_tasks = [(str(root), sid, ks, planner, config.to_dict()) for sid, ks in groups.items()]
+            scene_tasks = [(str(root), sid, ks, spec, config.to_dict()) for sid, ks in groups.items()]
             with worker_pool(max(1, workers), maxtasksperchild=1, preload=["harness.arm.evaluate"]) as pool:
                 for rows_of_scene in pool.imap_unordered(_scene_task, scene_tasks):
                     new = [r for r in rows_of_scene if r["index"] not in store]
@@ -191,7 +198,7 @@ def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Pa
                 bar.update(1)
         else:
             # Whole scenes (in chunks) per task, so a worker compiles each of its scenes once.
-            scene_tasks = _scene_chunks(todo, str(root), planner, config.to_dict())
+            scene_tasks = _scene_chunks(todo, str(root), spec, config.to_dict())
             with worker_pool(workers, preload=["harness.arm.evaluate"]) as pool:
                 for rows_of_chunk in pool.imap_unordered(_scene_rows, scene_tasks):
                     for r in rows_of_chunk:
@@ -203,5 +210,7 @@ def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Pa
             print(f"episode {r['index']}: {r['error']}", file=sys.stderr)
     summary = summarize(rows, config)
     summary.update(config=config.to_dict(), planner=planner, split=split, scenes=str(root))
+    if options:
+        summary["planner_options"] = options
     write_json(Path(out) / "summary.json", summary)
     return summary

@@ -9,6 +9,10 @@ goal    The blind lower reference: commands q_goal at every step, clipped to the
 ompl    The expert as an upper reference: plans once per episode with RRTConnect on the
         episode's scene, then plays the waypoints, one per planning step.
 replay  Plays the stored expert trajectory of the problem.
+
+The learned planners (``diffusion``, ``diffusion_no_guidance``, ``bc``) live in ``policies/``
+(``policies.plan``) and are imported when named; they take options (``checkpoint`` and their
+keyword arguments), the built-in ones none.
 """
 
 from __future__ import annotations
@@ -96,7 +100,22 @@ class OMPLPlanner(_Follower):
 PLANNERS = {"l2": L2Planner, "goal": GoalPlanner, "ompl": OMPLPlanner, "replay": ReplayPlanner}
 
 
-def make_planner(name: str):
+LEARNED = ("diffusion", "diffusion_no_guidance", "bc")
+
+
+def make_planner(name: str, options: dict | None = None):
+    """A planner by name; ``options`` (``checkpoint`` and keyword arguments) for a learned one."""
+    options = dict(options or {})
+    if name in LEARNED:
+        from policies.plan import make
+
+        ckpt = options.pop("checkpoint", None)
+        try:
+            return make(name, ckpt, **options)
+        except TypeError as e:
+            raise ValueError(f"planner {name}: {e}") from None
     if name not in PLANNERS:
-        raise ValueError(f"unknown planner {name!r}; built in: {', '.join(PLANNERS)}")
+        raise ValueError(f"unknown planner {name!r}; built in: {', '.join((*PLANNERS, *LEARNED))}")
+    if options:
+        raise ValueError(f"planner {name} takes no options (got {', '.join(sorted(options))})")
     return PLANNERS[name]()

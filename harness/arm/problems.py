@@ -54,7 +54,7 @@ class ProblemConfig:
     footprint_margin: float = 0.1
     max_tilt_deg: float = 45.0
     max_draws: int = 20000
-    mix: tuple[tuple[str, float], ...] = (("open", 0.68), ("beside", 0.22), ("between", 0.10))
+    mix: tuple[tuple[str, float], ...] = (("open", 0.52), ("beside", 0.33), ("between", 0.15))
     low_z: tuple[float, float] = (0.08, 0.18)
     side_gap: tuple[float, float] = (0.05, 0.09)
     gap_width: tuple[float, float] = (0.10, 0.30)

@@ -1,0 +1,207 @@
+"""Arm planners for users: the SceneDiffuser trajectory diffusion planner and the BC baseline.
+
+Both are plan-eval planners (``reset(episode)`` / ``act(obs)``, the arm observation of
+``harness.arm.execute``): they read the scene's cloud from the first observation (encoding it
+once per episode), keep their own record of the measured joints (the observation's history is
+8 frames; the planner's may be longer, padded with the start as the executor pads), and
+return the next joint target.
+
+``DiffusionPlanner`` plans by inpainting: every ``replan_every`` planning steps it samples a
+trajectory of H frames whose first ``fixed_frames`` (k) frames are the last k measured joint
+states, held at every reverse step, and sends frame k - 1 + ``lookahead`` (+ the steps since the
+plan) as the target. Guidance, on the reverse steps whose t lies in ``window``, minimises
+
+    phi = -planning_scale * phi_p(free frames, goal) + collision_scale * phi_o(free frames)
+
+in the appendix's form (each entry of the gradient step, in the normalised space, clipped at
+``clip``; the authors' code: scale 0.2, clip 0.1), with phi_p one of
+``policies.plan_guidance.OBJECTIVES`` and phi_o the sphere-model collision cost against the
+cloud. ``ddim_steps`` samples with DDIM on that many steps instead of all T DDPM steps. The
+sampler of an episode is seeded from (seed, scene id, problem index), so an episode's rows
+repeat exactly whatever the worker or the order.
+
+``BCPlanner`` sends q + the model's step at every planning step.
+
+The factories ``diffusion``, ``diffusion_no_guidance`` and ``bc`` return the shipped planners
+as TensorDict modules for ``FrankaClutterEnv`` (``harness.api.PlannerModule``).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from harness.api import arm_description
+from policies import checkpoint
+from policies.diffusion import Guidance
+from policies.kinematics import ArmKinematics
+from policies.plan_guidance import SphereCollision
+from policies.plan_guidance import objective as planning_objective
+
+ROOT = Path(__file__).resolve().parent / "checkpoints"
+FILES = {"diffusion": "arm_diffusion.pt", "bc": "arm_bc.pt"}
+KINDS = {"diffusion": "arm-diffusion", "bc": "arm-bc"}
+
+
+def default_checkpoint(planner: str) -> str:
+    path = ROOT / FILES[planner]
+    if not path.exists():
+        raise checkpoint.CheckpointError(f"no {planner} planner checkpoint is shipped yet ({path}); train one with "
+                                         "python -m policies.train_planner and pass --checkpoint")
+    return str(path)
+
+
+def shipped_settings(planner: str) -> dict:
+    """The tuned keyword arguments of the planner, from ``checkpoints/defaults.json``."""
+    path = ROOT / "defaults.json"
+    d = json.loads(path.read_text()).get(f"arm_{planner}", {}) if path.exists() else {}
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items() if k != "command"}
+
+
+def _seed(seed: int, episode) -> int:
+    return int(np.random.SeedSequence([seed, int(episode.scene.scene_id), int(episode.problem.index)])
+               .generate_state(1)[0])
+
+
+class _Recorder:
+    """The measured joints of the episode so far, and the scene tokens of its cloud."""
+
+    model: torch.nn.Module
+    seed: int
+
+    def reset(self, episode) -> None:
+        self._q: list[np.ndarray] = []
+        self._tokens = None
+        self.generator = torch.Generator().manual_seed(_seed(self.seed, episode))
+        self._start_scene(episode)
+
+    def _start_scene(self, episode) -> None:
+        pass
+
+    def _observe(self, obs: dict) -> None:
+        if self._tokens is None:
+            cloud = torch.as_tensor(np.asarray(obs["cloud"], np.float32))
+            with torch.no_grad():
+                self._tokens = self.model.tokens(cloud[None])
+            self._on_cloud(np.asarray(obs["cloud"]))
+        self._q.append(np.asarray(obs["q"], float))
+
+    def _on_cloud(self, cloud: np.ndarray) -> None:
+        pass
+
+    def history(self, k: int) -> torch.Tensor:
+        """The last ``k`` measured joint states (k, 7), oldest first, padded with the first."""
+        h = self._q[-k:]
+        return torch.as_tensor(np.stack([h[0]] * (k - len(h)) + h), dtype=torch.float32)
+
+
+class DiffusionPlanner(_Recorder):
+    def __init__(self, ckpt: str | None = None, fixed_frames: int = 15, lookahead: int = 1, replan_every: int = 1,
+                 ddim_steps: int | None = None, objective: str = "exp_inv_sum", planning_scale: float = 0.2,
+                 collision_scale: float = 0.0, clip: float = 0.1, window: tuple[int, int] = (0, 10**9),
+                 collision_points: int = 512, collision_margin: float = 0.02, seed: int = 0, threads: int | None = 1):
+        from policies.train_planner import build
+
+        self.model = build(checkpoint.load(ckpt or default_checkpoint("diffusion"), KINDS["diffusion"]))
+        H = self.model.horizon
+        if not 1 <= fixed_frames < H:
+            raise ValueError(f"fixed_frames {fixed_frames}: use 1 .. {H - 1} for this planner's horizon {H}")
+        if not 1 <= lookahead <= H - fixed_frames:
+            raise ValueError(f"lookahead {lookahead}: use 1 .. {H - fixed_frames}")
+        if replan_every < 1:
+            raise ValueError(f"replan_every must be at least 1, not {replan_every}")
+        if planning_scale < 0 or collision_scale < 0:
+            raise ValueError("planning_scale and collision_scale must be >= 0")
+        self.k, self.lookahead, self.replan_every, self.ddim_steps = fixed_frames, lookahead, replan_every, ddim_steps
+        self.phi_p = planning_objective(objective)
+        self.planning_scale, self.collision_scale, self.clip, self.window = planning_scale, collision_scale, clip, window
+        self.collision_points, self.collision_margin, self.seed = collision_points, collision_margin, seed
+        self.kin = ArmKinematics(arm_description(), dtype=torch.float32) if collision_scale > 0 else None
+        if threads:
+            torch.set_num_threads(threads)
+
+    def _start_scene(self, episode) -> None:
+        self._plan, self._plan_step, self._cost = None, 0, None
+
+    def _on_cloud(self, cloud: np.ndarray) -> None:
+        if self.collision_scale > 0:
+            self._cost = SphereCollision(self.kin, cloud, self.collision_points, self.collision_margin)
+
+    def guidance(self, goal: torch.Tensor) -> Guidance | None:
+        if self.planning_scale == 0 and self._cost is None:
+            return None
+        m, k, H = self.model, self.k, self.model.horizon
+
+        def phi(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+            tau = m.denormalise(x.reshape(x.shape[0], H, 7))[:, k:]
+            out = torch.zeros(x.shape[0], dtype=x.dtype)
+            if self.planning_scale:
+                out = out - self.planning_scale * self.phi_p(tau, goal[None].expand(x.shape[0], -1))
+            if self._cost is not None:
+                out = out + self.collision_scale * self._cost(tau)
+            return out
+
+        mask = torch.zeros(H, 7)
+        mask[k:] = 1
+        return Guidance(phi, scale=1.0, window=self.window, clip=self.clip, form="appendix", mask=mask.reshape(-1))
+
+    def act(self, obs: dict) -> np.ndarray:
+        self._observe(obs)
+        step = int(obs["step"])
+        if self._plan is None or step - self._plan_step >= self.replan_every:
+            goal = torch.as_tensor(np.asarray(obs["q_goal"]), dtype=torch.float32)
+            self._plan = self.model.sample(self._tokens, goal, self.history(self.k), 1, self.generator,
+                                           self.ddim_steps, self.guidance(goal))[0]
+            self._plan_step = step
+        i = min(self.k - 1 + self.lookahead + step - self._plan_step, self.model.horizon - 1)
+        return self._plan[i].double().numpy()
+
+
+class BCPlanner(_Recorder):
+    def __init__(self, ckpt: str | None = None, seed: int = 0, threads: int | None = 1):
+        from policies.train_planner import build
+
+        self.model = build(checkpoint.load(ckpt or default_checkpoint("bc"), KINDS["bc"]))
+        self.seed = seed
+        if threads:
+            torch.set_num_threads(threads)
+
+    def act(self, obs: dict) -> np.ndarray:
+        self._observe(obs)
+        goal = torch.as_tensor(np.asarray(obs["q_goal"]), dtype=torch.float32)
+        return self.model.act(self._tokens, goal, self.history(self.model.config.history)).double().numpy()
+
+
+def make(planner: str, ckpt: str | None = None, **params):
+    """A planner by name (``diffusion``, ``diffusion_no_guidance`` or ``bc``), its shipped
+    settings overridden by ``params``."""
+    if planner == "bc":
+        return BCPlanner(ckpt, **params)
+    if planner in ("diffusion", "diffusion_no_guidance"):
+        settings = shipped_settings("diffusion")
+        if planner == "diffusion_no_guidance":
+            settings.update(planning_scale=0.0, collision_scale=0.0)
+        return DiffusionPlanner(ckpt, **{**settings, **params})
+    raise ValueError(f"unknown learned planner {planner!r}; use diffusion, diffusion_no_guidance or bc")
+
+
+def diffusion():
+    """The shipped diffusion planner at its tuned settings, as a FrankaClutterEnv module."""
+    from harness.api import PlannerModule
+
+    return PlannerModule(make("diffusion"))
+
+
+def diffusion_no_guidance():
+    from harness.api import PlannerModule
+
+    return PlannerModule(make("diffusion_no_guidance"))
+
+
+def bc():
+    from harness.api import PlannerModule
+
+    return PlannerModule(make("bc"))
