@@ -186,7 +186,7 @@ def cmd_plan_eval(args) -> int:
     try:
         s = evaluate_planner(args.planner or args.policy, args.scenes, args.split, args.out, config=config,
                              workers=args.workers, problems_per_scene=args.problems_per_scene,
-                             progress=not args.quiet, planner_options=options)
+                             progress=not args.quiet, planner_options=options, max_scenes=args.max_scenes)
     except ValueError as e:  # a bad planner option or checkpoint (CheckpointError is a ValueError)
         raise InputError(" ".join(str(e).split())) from None
     keys = ("n_problems", "n_invalid", "n_unstable", "success_rate", "reach_rate", "mean_steps", "collision_rate",
@@ -372,6 +372,7 @@ def build_parser() -> argparse.ArgumentParser:
     pe.add_argument("--split", default="test", help="train, test or all")
     pe.add_argument("--out", required=True, help="results directory (reruns resume)")
     pe.add_argument("--problems-per-scene", type=int, default=None, help="first N problems of each scene")
+    pe.add_argument("--max-scenes", type=int, default=None, help="first N scenes of the split only")
     pe.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
                     help="an execution parameter (e.g. max_steps=300) or a learned planner's (e.g. "
                          "fixed_frames=15, planning_scale=0.2, ddim_steps=10); repeatable")

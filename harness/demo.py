@@ -2,15 +2,16 @@
 
 It scores what ships today: the data-engine grasps on three built-in test objects, the
 shipped generators on the same objects (the diffusion model with and without guidance, and
-the cVAE; ``policies.shipped``), and the ``l2`` and ``ompl`` planners on a small seeded
-clutter set; then it renders one push test and one plan and writes the report, whose first
-table compares every grasp source. Every step resumes. With no GL library the videos are
+the cVAE; ``policies.shipped``), and the ``l2`` and ``ompl`` planners with the shipped learned
+ones (the diffusion planner and BC; ``policies.plan``) on a small seeded clutter set; then it
+renders one push test and one plan and writes the report, whose first tables compare every
+grasp source and every planner. Every step resumes. With no GL library the videos are
 skipped, with one line saying why, and everything else is still done.
 
     OUT/data/       grasp files, stats, clutter dataset
     OUT/grasp/      grasp-eval results of the data engine
     OUT/gen_<name>/ grasp-eval results of each shipped generator
-    OUT/plan_l2/, OUT/plan_ompl/   plan-eval results
+    OUT/plan_<name>/   plan-eval results (l2, ompl, diffusion, bc)
     OUT/videos/     grasp_push.mp4, plan_ompl.mp4
     OUT/report.md, OUT/report.html
 """
@@ -23,6 +24,7 @@ from pathlib import Path
 
 DEMO_OBJECTS = ["box_04", "union_03", "convex_03"]
 GEN_PER_OBJECT = 8
+LEARNED_PER_SCENE = 1  # problems per test scene for the learned planners (they plan at every step)
 
 
 def _generators() -> dict:
@@ -40,6 +42,13 @@ def _generators() -> dict:
         "diffusion_no_guidance": lambda: DiffusionGenerator(diffusion),
         "cvae": lambda: CVAEGenerator(cvae),
     }
+
+
+def _learned_planners() -> tuple[str, ...]:
+    """The shipped learned planners (``policies.plan``); none when no checkpoint is shipped."""
+    from policies.plan import FILES, ROOT
+
+    return tuple(name for name, f in FILES.items() if (ROOT / f).exists())
 
 
 def run_demo(out: str | Path = "results/demo", workers: int = 2, progress: bool = True) -> dict:
@@ -75,8 +84,9 @@ def run_demo(out: str | Path = "results/demo", workers: int = 2, progress: bool 
         generated[name] = evaluate_file(path, out / f"gen_{name}", protocol, workers=workers, progress=progress)
     scenes = out / "data" / "clutter"
     make_dataset(scenes, n_scenes=4, n_test=2, trajectories_per_scene=5, workers=workers, progress=progress)
-    plans = {p: evaluate_planner(p, scenes, "test", out / f"plan_{p}", workers=workers, progress=progress)
-             for p in ("l2", "ompl")}
+    plans = {p: evaluate_planner(p, scenes, "test", out / f"plan_{p}", workers=workers, progress=progress,
+                                 problems_per_scene=LEARNED_PER_SCENE if p in _learned_planners() else None)
+             for p in ("l2", "ompl", *_learned_planners())}
     videos = out / "videos"
     if videos_skipped is None:
         from harness.video import render_grasps, render_plans

@@ -81,6 +81,8 @@ GRASP_KEYS = ("n_grasps", "n_invalid", "n_unstable", "success_rate", "success_ra
               "penetration_mm_mean", "penetration_mm_mean_success", "self_penetration_mm_mean", "contact_links_mean")
 COMPARE_KEYS = ("n_grasps", "success_rate", "success_rate_pen_ok", "success_rate_pen_3mm", "penetration_mm_mean",
                 "diversity_rad")
+PLAN_COMPARE_KEYS = ("n_problems", "success_rate", "reach_rate", "mean_steps", "collision_rate", "max_penetration_mm",
+                     "mean_path_length_rad", "planning_time_ms_per_step")
 PLAN_KEYS = ("n_problems", "n_invalid", "n_unstable", "success_rate", "reach_rate", "mean_steps",
              "collision_rate", "penetrating_collision_rate", "self_collision_rate", "max_penetration_mm", "max_contact_force_n",
              "mean_path_length_rad", "final_ee_position_error_mm", "planning_time_ms_per_step")
@@ -101,6 +103,12 @@ def write_report(directory: str | Path) -> tuple[Path, Path]:
     if len(grasp_runs) > 1:
         blocks.append(("h2", "Grasp sources compared"))
         blocks.append(("grid", (COMPARE_KEYS, [(rel, [_fmt(s.get(k)) for k in COMPARE_KEYS]) for rel, s in grasp_runs])))
+    plan_runs = [(p.parent.relative_to(root).as_posix() or ".", json.loads(p.read_text())) for p in summaries]
+    plan_runs = [(rel, s) for rel, s in plan_runs if "n_problems" in s]
+    if len(plan_runs) > 1:
+        blocks.append(("h2", "Planners compared"))
+        blocks.append(("grid", (PLAN_COMPARE_KEYS, [(rel, [_fmt(s.get(k)) for k in PLAN_COMPARE_KEYS])
+                                                    for rel, s in plan_runs])))
     for s_path in summaries:
         s = json.loads(s_path.read_text())
         rel = s_path.parent.relative_to(root).as_posix() or "."

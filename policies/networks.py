@@ -131,13 +131,13 @@ class TrajectoryDenoiser(nn.Module):
     to its frames' eps."""
 
     def __init__(self, horizon: int, joints: int = 7, width: int = 128, layers: int = 4, heads: int = 4,
-                 extra: int = 0, chunk: int = 1):
+                 extra: int = 0, chunk: int = 1, goal_dim: int | None = None):
         super().__init__()
         if horizon % chunk:
             raise ValueError(f"horizon {horizon} is not a multiple of the frames per token ({chunk})")
         self.horizon, self.joints, self.width, self.chunk = horizon, joints, width, chunk
         self.frame = nn.Linear(chunk * (joints + extra + 1), width)
-        self.goal = nn.Linear(joints, width)
+        self.goal = nn.Linear(goal_dim or joints, width)
         self.pos = nn.Parameter(torch.zeros(horizon // chunk + 1, width))
         self.time = nn.Sequential(nn.Linear(width, width), ResBlock(width))
         self.layers = nn.ModuleList(_Layer(width, heads, cross=True) for _ in range(layers))
@@ -146,7 +146,7 @@ class TrajectoryDenoiser(nn.Module):
 
     def forward(self, x: torch.Tensor, t: torch.Tensor, goal: torch.Tensor, context: torch.Tensor,
                 fixed: torch.Tensor, extra: torch.Tensor | None = None) -> torch.Tensor:
-        """x (B, H, J), t (B,), goal (B, J), context (B, M, W), fixed (B, H) 0/1, extra (B, H, E)."""
+        """x (B, H, J), t (B,), goal (B, goal_dim), context (B, M, W), fixed (B, H) 0/1, extra (B, H, E)."""
         B, H, _ = x.shape
         feats = [x] + ([] if extra is None else [extra.to(x.dtype)]) + [fixed[..., None].to(x.dtype)]
         frames = torch.cat(feats, -1).reshape(B, H // self.chunk, -1)

@@ -16,9 +16,11 @@ plan) as the target. Guidance, on the reverse steps whose t lies in ``window``, 
 in the appendix's form (each entry of the gradient step, in the normalised space, clipped at
 ``clip``; the authors' code: scale 0.2, clip 0.1), with phi_p one of
 ``policies.plan_guidance.OBJECTIVES`` and phi_o the sphere-model collision cost against the
-cloud. ``ddim_steps`` samples with DDIM on that many steps instead of all T DDPM steps. The
-sampler of an episode is seeded from (seed, scene id, problem index), so an episode's rows
-repeat exactly whatever the worker or the order.
+cloud, both read on the first ``guide_frames`` free frames (None: all); phi_o only on the reverse
+steps with t < ``collision_below_t`` (None: every guided step), since it costs most. ``ddim_steps`` samples
+with DDIM on that many steps instead of all T DDPM steps. The sampler of an episode is seeded
+from (seed, scene id, problem index), so an episode's rows repeat exactly whatever the worker
+or the order.
 
 ``BCPlanner`` sends q + the model's step at every planning step.
 
@@ -57,8 +59,8 @@ def default_checkpoint(planner: str) -> str:
 def shipped_settings(planner: str) -> dict:
     """The tuned keyword arguments of the planner, from ``checkpoints/defaults.json``."""
     path = ROOT / "defaults.json"
-    d = json.loads(path.read_text()).get(f"arm_{planner}", {}) if path.exists() else {}
-    return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items() if k != "command"}
+    d = json.loads(path.read_text()).get(f"arm_{planner}", {}).get("settings", {}) if path.exists() else {}
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
 
 
 def _seed(seed: int, episode) -> int:
@@ -102,7 +104,8 @@ class DiffusionPlanner(_Recorder):
     def __init__(self, ckpt: str | None = None, fixed_frames: int = 15, lookahead: int = 1, replan_every: int = 1,
                  ddim_steps: int | None = None, objective: str = "exp_inv_sum", planning_scale: float = 0.2,
                  collision_scale: float = 0.0, clip: float = 0.1, window: tuple[int, int] = (0, 10**9),
-                 collision_points: int = 512, collision_margin: float = 0.02, seed: int = 0, threads: int | None = 1):
+                 collision_points: int = 512, collision_margin: float = 0.02, guide_frames: int | None = None,
+                 collision_below_t: int | None = None, seed: int = 0, threads: int | None = 1):
         from policies.train_planner import build
 
         self.model = build(checkpoint.load(ckpt or default_checkpoint("diffusion"), KINDS["diffusion"]))
@@ -118,7 +121,10 @@ class DiffusionPlanner(_Recorder):
         self.k, self.lookahead, self.replan_every, self.ddim_steps = fixed_frames, lookahead, replan_every, ddim_steps
         self.phi_p = planning_objective(objective)
         self.planning_scale, self.collision_scale, self.clip, self.window = planning_scale, collision_scale, clip, window
+        if guide_frames is not None and guide_frames < 1:
+            raise ValueError(f"guide_frames must be at least 1 (or None: all free frames), not {guide_frames}")
         self.collision_points, self.collision_margin, self.seed = collision_points, collision_margin, seed
+        self.guide_frames, self.collision_below_t = guide_frames, collision_below_t
         self.kin = ArmKinematics(arm_description(), dtype=torch.float32) if collision_scale > 0 else None
         if threads:
             torch.set_num_threads(threads)
@@ -134,18 +140,19 @@ class DiffusionPlanner(_Recorder):
         if self.planning_scale == 0 and self._cost is None:
             return None
         m, k, H = self.model, self.k, self.model.horizon
+        end = H if self.guide_frames is None else min(H, k + self.guide_frames)
 
         def phi(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-            tau = m.denormalise(x.reshape(x.shape[0], H, 7))[:, k:]
+            tau = m.denormalise(x.reshape(x.shape[0], H, 7))[:, k:end]
             out = torch.zeros(x.shape[0], dtype=x.dtype)
             if self.planning_scale:
                 out = out - self.planning_scale * self.phi_p(tau, goal[None].expand(x.shape[0], -1))
-            if self._cost is not None:
+            if self._cost is not None and (self.collision_below_t is None or int(t[0]) < self.collision_below_t):
                 out = out + self.collision_scale * self._cost(tau)
             return out
 
         mask = torch.zeros(H, 7)
-        mask[k:] = 1
+        mask[k:end] = 1
         return Guidance(phi, scale=1.0, window=self.window, clip=self.clip, form="appendix", mask=mask.reshape(-1))
 
     def act(self, obs: dict) -> np.ndarray:

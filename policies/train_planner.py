@@ -48,9 +48,8 @@ def build(ck: dict):
     """The model of a checkpoint, its weights loaded."""
     config_cls, model_cls = KINDS[ck["kind"]]
     try:
-        extra = (ck["step_std"].numpy(),) if ck["kind"] == "arm-bc" else ()
         model = model_cls(config_cls(**ck["config"]), ck["mean"].numpy(), ck["std"].numpy(), ck["limits"].numpy(),
-                          *extra)
+                          ck["step_std"].numpy())
         model.load_state_dict(ck["model"])
     except (KeyError, TypeError, RuntimeError, AttributeError, ValueError) as e:
         raise checkpoint.CheckpointError(f"the {ck['kind']} checkpoint does not fit its model: {type(e).__name__}: "
@@ -75,8 +74,8 @@ def train(scenes: str | Path, out: str | Path, config=PlannerConfig(), steps: in
     data = PathData.load(scenes, "train", max_scenes)
     kind = next(k for k, (c, _) in KINDS.items() if isinstance(config, c))
     stats = _stats(data)
-    extra = (stats["step_std"].numpy(),) if kind == "arm-bc" else ()
-    model = KINDS[kind][1](config, stats["mean"].numpy(), stats["std"].numpy(), stats["limits"].numpy(), *extra)
+    model = KINDS[kind][1](config, stats["mean"].numpy(), stats["std"].numpy(), stats["limits"].numpy(),
+                           stats["step_std"].numpy())
     groups = [model.group(c) for c in data.clouds]
     opt = torch.optim.Adam(model.parameters(), lr=lr)
     averaged = AveragedModel(model, multi_avg_fn=get_ema_multi_avg_fn(ema), use_buffers=True) if ema else None

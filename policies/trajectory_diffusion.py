@@ -1,9 +1,16 @@
 """The SceneDiffuser arm planner's model: a scene encoder, a trajectory denoiser and a DDPM schedule.
 
-A trajectory tau is H frames of the arm's 7 joints, normalised per joint with the training
-waypoints' mean and standard deviation, x = (tau - mu) / sigma. The model learns
-eps-prediction on x given the goal joints (normalised the same way) and the scene's tokens
-(a PointNet over the 4,096-point cloud, ``ObjectEncoder`` without normals).
+A trajectory tau is H frames of the arm's 7 joints. The model works on its first frame and its
+steps, each normalised per joint,
+
+    x_0 = (tau_0 - mu) / sigma,    x_j = (tau_j - tau_{j-1}) / sigma_step   (j >= 1),
+
+with mu, sigma the training waypoints' mean and standard deviation and sigma_step the standard
+deviation of the expert's steps (about 0.02 rad, where the joints' own spread is about 0.5 rad),
+so that an error in x moves the next target by a fraction of one step rather than of the
+workspace; tau_j = tau_0 + sum_{i <= j} sigma_step x_i. It learns eps-prediction on x given
+the goal (normalised as a frame, and as its offset from the current frame) and the scene's
+tokens (a PointNet over the 4,096-point cloud, ``ObjectEncoder`` without normals).
 
 Planning is inpainting: the first k frames are the observed history, held clean in x_t and
 left out of the loss in training (k drawn per window from 1 .. ``max_fixed``, 0 meaning
@@ -12,8 +19,9 @@ serves any k. With ``fk_features`` each frame token also reads the positions of 
 links at that frame's joints (``ArmKinematics``), so cross-attention can compare where the arm
 is with where the scene's tokens are.
 
-Each reverse step clips its estimate of x_0 to the joint limits; the sample's free frames are
-clamped to them, and its first k frames are the history as given.
+Each reverse step clips its estimate of x to the joint limits (first frame) and to steps of at
+most ``MAX_STEP_RAD`` per joint; the sample's free frames are clamped to the joint limits, and
+its first k frames are the history as given.
 """
 
 from __future__ import annotations
@@ -30,6 +38,7 @@ from policies.kinematics import ArmKinematics
 from policies.networks import ObjectEncoder, TrajectoryDenoiser
 
 J = 7
+MAX_STEP_RAD = 0.06  # per joint and frame; the expert's waypoints are at most 0.05 rad apart
 FK_FIRST_BODY = 2  # link 2 onwards: link 0 is the base, link 1 turns about the vertical
 
 
@@ -51,7 +60,8 @@ class PlannerConfig:
 
 
 class TrajectoryDiffusion(nn.Module):
-    def __init__(self, config: PlannerConfig, mean: np.ndarray, std: np.ndarray, limits: np.ndarray):
+    def __init__(self, config: PlannerConfig, mean: np.ndarray, std: np.ndarray, limits: np.ndarray,
+                 step_std: np.ndarray):
         super().__init__()
         if config.horizon < 2:
             raise ValueError(f"horizon must be at least 2, not {config.horizon}")
@@ -60,11 +70,12 @@ class TrajectoryDiffusion(nn.Module):
         self.kin = ArmKinematics(arm_description(), dtype=torch.float32) if config.fk_features else None
         extra = 3 * (len(self.kin.bodies) - FK_FIRST_BODY) if self.kin is not None else 0
         self.denoiser = TrajectoryDenoiser(config.horizon, J, config.width, config.layers, config.heads, extra,
-                                           config.chunk)
+                                           config.chunk, goal_dim=2 * J)
         self.schedule = make_schedule(config.schedule, config.T)
         self.register_buffer("mean", torch.as_tensor(mean, dtype=torch.float32))
         self.register_buffer("std", torch.as_tensor(std, dtype=torch.float32).clamp_min(1e-6))
         self.register_buffer("limits", torch.as_tensor(limits, dtype=torch.float32))
+        self.register_buffer("step_std", torch.as_tensor(step_std, dtype=torch.float32).clamp_min(1e-6))
 
     @property
     def horizon(self) -> int:
@@ -75,11 +86,18 @@ class TrajectoryDiffusion(nn.Module):
         """History lengths drawn in training."""
         return 1, self.config.max_fixed or self.horizon - 1
 
-    def normalise(self, q: torch.Tensor) -> torch.Tensor:
-        return (q - self.mean) / self.std
+    def normalise(self, tau: torch.Tensor) -> torch.Tensor:
+        """Trajectories (B, H, 7) in joints -> x (B, H, 7): the first frame, then the steps."""
+        return torch.cat([(tau[:, :1] - self.mean) / self.std, (tau[:, 1:] - tau[:, :-1]) / self.step_std], 1)
 
     def denormalise(self, x: torch.Tensor) -> torch.Tensor:
-        return x * self.std + self.mean
+        """x (B, H, 7) -> trajectories (B, H, 7) in joints."""
+        first = x[:, :1] * self.std + self.mean
+        return torch.cat([first, first + torch.cumsum(x[:, 1:] * self.step_std, 1)], 1)
+
+    def goal_features(self, goal: torch.Tensor, current: torch.Tensor) -> torch.Tensor:
+        """(B, 14): the goal normalised as a frame, and its offset from the current frame."""
+        return torch.cat([(goal - self.mean) / self.std, (goal - current) / self.std], 1)
 
     def group(self, cloud: torch.Tensor):
         return self.encoder.group(cloud)
@@ -97,7 +115,7 @@ class TrajectoryDiffusion(nn.Module):
 
     def eps(self, x: torch.Tensor, t: torch.Tensor, goal: torch.Tensor, context: torch.Tensor,
             fixed: torch.Tensor) -> torch.Tensor:
-        """eps (B, H * 7) for flat normalised trajectories x (B, H * 7); goal normalised (B, 7);
+        """eps (B, H * 7) for flat normalised trajectories x (B, H * 7); goal features (B, 14);
         fixed (B, H) flags of the held frames."""
         xs = x.reshape(x.shape[0], self.horizon, J)
         return self.denoiser(xs, t, goal, context, fixed, self._extra(xs)).reshape(x.shape[0], -1)
@@ -108,14 +126,15 @@ class TrajectoryDiffusion(nn.Module):
         their history lengths ``k`` (B,) and each window's row in ``clouds`` (K, N, 3)."""
         context = self.tokens(clouds, groups)[scene_index]
         fixed = torch.arange(self.horizon)[None] < k[:, None]  # (B, H)
-        g = self.normalise(goal)
+        g = self.goal_features(goal, traj[torch.arange(len(k)), k - 1])
         mask = fixed[:, :, None].expand(-1, -1, J).reshape(len(k), -1)
         return eps_loss(lambda x, t: self.eps(x, t, g, context, fixed), self.schedule,
                         self.normalise(traj).reshape(len(k), -1), generator, fixed_mask=mask)
 
     def x0_bounds(self) -> tuple[torch.Tensor, torch.Tensor]:
-        lo, hi = self.normalise(self.limits[:, 0]), self.normalise(self.limits[:, 1])
-        return lo.repeat(self.horizon), hi.repeat(self.horizon)
+        lo, hi = (self.limits[:, 0] - self.mean) / self.std, (self.limits[:, 1] - self.mean) / self.std
+        step = MAX_STEP_RAD / self.step_std
+        return torch.cat([lo, (-step).repeat(self.horizon - 1)]), torch.cat([hi, step.repeat(self.horizon - 1)])
 
     @torch.no_grad()
     def sample(self, context: torch.Tensor, goal: torch.Tensor, history: torch.Tensor, n: int,
@@ -127,11 +146,12 @@ class TrajectoryDiffusion(nn.Module):
         if not 1 <= k < H:
             raise ValueError(f"history of {k} frames: use 1 .. {H - 1} for horizon {H}")
         ctx = context.expand(n, -1, -1)
-        g = self.normalise(goal.float())[None].expand(n, -1)
+        history = history.float()
+        g = self.goal_features(goal.float()[None], history[-1:]).expand(n, -1)
         fixed = (torch.arange(H) < k)[None].expand(n, -1)
         mask = fixed[0, :, None].expand(-1, J).reshape(-1)
         values = torch.zeros(n, H, J)
-        values[:, :k] = self.normalise(history.float())
+        values[:, :k] = self.normalise(history[None])[0]
         model = lambda x, t: self.eps(x, t, g, ctx, fixed)  # noqa: E731
         hold = (mask, values.reshape(n, -1))
         if ddim_steps:
@@ -142,5 +162,5 @@ class TrajectoryDiffusion(nn.Module):
                             fixed=hold)
         q = self.denormalise(x.reshape(n, H, J))
         q = torch.minimum(torch.maximum(q, self.limits[:, 0]), self.limits[:, 1])
-        q[:, :k] = history.float()  # exactly, not through the normalisation's round trip
+        q[:, :k] = history  # exactly, not through the normalisation's round trip
         return q

@@ -336,11 +336,12 @@ def test_one_process_scoring_two_datasets_keeps_them_apart(dataset, tmp_path):
     cfg = ExecConfig().to_dict()
     strip = lambda r: {k: v for k, v in r.items() if k != "planning_time_ms_per_step"}  # noqa: E731
     evaluate._WORKER.clear()
-    alone = strip(evaluate._episode_task((str(other), 0, 1, "l2", cfg)))
-    evaluate._episode_task((str(dataset), 0, 1, "l2", cfg))  # same scene id, another dataset
-    assert strip(evaluate._episode_task((str(other), 0, 1, "l2", cfg))) == alone
+    l2 = ("l2", "{}")  # the planner's name and options, as plan-eval hands them to workers
+    alone = strip(evaluate._episode_task((str(other), 0, 1, l2, cfg)))
+    evaluate._episode_task((str(dataset), 0, 1, l2, cfg))  # same scene id, another dataset
+    assert strip(evaluate._episode_task((str(other), 0, 1, l2, cfg))) == alone
     short = ExecConfig(max_steps=3).to_dict()
-    assert evaluate._episode_task((str(other), 0, 1, "l2", short))["steps_run"] <= 3
+    assert evaluate._episode_task((str(other), 0, 1, l2, short))["steps_run"] <= 3
 
 
 def test_missing_or_corrupt_scene_directory_exits_2(dataset, tmp_path, capsys):

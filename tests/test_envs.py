@@ -265,6 +265,14 @@ def test_demo_writes_its_files(tmp_path):
         md = (tmp_path / "demo" / "report.md").read_text()
         table = md[md.index("## Grasp sources compared"):].split("\n\n")[1]
         assert all(f"| {d} |" in table for d in ("grasp", "gen_cvae", "gen_diffusion_guided", "gen_diffusion_no_guidance"))
+    from policies.plan import FILES as PLANNER_FILES, ROOT as PLANNER_ROOT
+
+    md = (tmp_path / "demo" / "report.md").read_text()
+    table = md[md.index("## Planners compared"):].split("\n\n")[1]
+    shipped = [p for p, f in PLANNER_FILES.items() if (PLANNER_ROOT / f).exists()]
+    for p in ("l2", "ompl", *shipped):  # the learned planners beside l2 and ompl, in one table
+        assert f"| plan_{p} |" in table
+        assert report[f"plan_{p}"]["n_problems"] == (2 if p in shipped else 10)
 
 
 class FarAwayGrasps(TensorDictModuleBase):

@@ -154,7 +154,8 @@ def test_a_tiny_planner_overfits_its_scene_and_inpainting_keeps_the_history(clut
     assert np.mean(ck["losses"][-30:]) < 0.3 * np.mean(ck["losses"][:10])
     data = PathData.load(clutter, "train")
     torch.manual_seed(0)
-    untrained = TrajectoryDiffusion(TINY, ck["mean"].numpy(), ck["std"].numpy(), ck["limits"].numpy()).eval()
+    untrained = TrajectoryDiffusion(TINY, ck["mean"].numpy(), ck["std"].numpy(), ck["limits"].numpy(),
+                                    ck["step_std"].numpy()).eval()
     trained, before = _window_error(build(ck), data), _window_error(untrained, data)
     assert trained < 0.3 * before
 
@@ -208,7 +209,9 @@ def test_plan_eval_scores_the_learned_planners_deterministically(clutter, tiny, 
     assert s1["n_problems"] == s2["n_problems"] == 8 and s1["n_invalid"] == 0
     assert s1["planning_time_ms_per_step"] > 0 and s1["planner_options"] == opts
     assert main(["plan-eval", "--planner", "bc", "--checkpoint", str(tiny["bc"]), "--scenes", str(clutter),
-                 "--split", "test", "--out", str(tmp_path / "c"), "--param", "max_steps=5", "--quiet"]) == 0
+                 "--split", "all", "--max-scenes", "1", "--out", str(tmp_path / "c"), "--param", "max_steps=5",
+                 "--quiet"]) == 0
+    assert json.loads((tmp_path / "c" / "summary.json").read_text())["n_problems"] == 4  # one scene's
     assert main(["plan-eval", "--planner", "diffusion", "--checkpoint", str(tiny["diffusion"]), "--scenes",
                  str(clutter), "--out", str(tmp_path / "d"), "--param", "no_such=1", "--quiet"]) == 2
     assert "no_such" in capsys.readouterr().err

@@ -151,8 +151,9 @@ def summarize(rows: list[dict], config: ExecConfig) -> dict:
 
 def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Path,
                      config: ExecConfig = ExecConfig(), workers: int = 1, problems_per_scene: int | None = None,
-                     progress: bool = True, planner_options: dict | None = None) -> dict:
-    """``planner_options``: ``checkpoint`` and keyword arguments of a learned planner."""
+                     progress: bool = True, planner_options: dict | None = None, max_scenes: int | None = None) -> dict:
+    """``planner_options``: ``checkpoint`` and keyword arguments of a learned planner;
+    ``max_scenes``: the split's first N scenes only (a tuning slice)."""
     from harness.parallel import worker_pool
 
     options = dict(planner_options or {})
@@ -161,7 +162,7 @@ def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Pa
     spec = (planner, json.dumps(options, sort_keys=True))
     root = Path(scenes).resolve()
     ds = load_dataset(root)
-    ids = scene_ids(root, split)
+    ids = scene_ids(root, split)[:max_scenes]
     tasks = []
     for sid in ids:  # every file a worker will read is checked here, so a corrupt one exits 2 at once
         n = len(load_problems(root, sid))
@@ -171,7 +172,8 @@ def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Pa
     if not tasks:
         raise DatasetError(f"split {split!r} of {root} has no problems")
     meta = {"planner": planner, **({"planner_options": options} if options else {}), "scenes": str(root), "dataset": ds["meta"], "split": split,
-            "problems_per_scene": problems_per_scene, "config": config.to_dict()}
+            "problems_per_scene": problems_per_scene, **({"max_scenes": max_scenes} if max_scenes else {}),
+            "config": config.to_dict()}
     store = ResultStore(out, "plans.jsonl", meta)
     todo = [t for t in tasks if f"{t[1]:04d}/{t[2]:03d}" not in store]
     with tqdm(total=len(tasks), initial=len(tasks) - len(todo), desc=f"plan-eval {planner}", unit="episode",
