@@ -23,7 +23,7 @@ per sample to ``clip`` in norm, on the steps whose t lies in ``window``.
 
 Inpainting (planning with a fixed history): ``fixed = (mask, values)`` holds the entries where
 ``mask`` (D,) is true at ``values`` (B, D), in x_T and after every step, so the model always
-sees them clean and the sample keeps them exactly. ``eps_loss`` takes the same kind of mask per
+sees them clean and the sample keeps them exactly; guidance's phi reads them held too. ``eps_loss`` takes the same kind of mask per
 sample, (B, D): those entries stay clean in x_t and are left out of the loss, so a model learns
 to complete a partly known sample.
 """
@@ -159,6 +159,7 @@ def sample_ddpm(model: EpsModel, sched: Schedule, shape: tuple[int, int], genera
         eps = model(x, t)
         mean, var = sched.posterior(x, _clip(sched.x0_from_eps(x, t, eps), x0_bounds), t)
         if guidance is not None and guidance.window[0] <= step < guidance.window[1]:
+            mean = _hold(mean, fixed)  # phi reads the held entries, not the model's guess of them
             mean = mean + _guided_shift(guidance, mean, t, var)
         x = _hold(mean + (var.sqrt() * torch.randn(shape, generator=generator, dtype=dtype) if step > 0 else 0.0),
                   fixed)
@@ -185,6 +186,7 @@ def sample_ddim(model: EpsModel, sched: Schedule, shape: tuple[int, int], genera
             eps = (x - abar[step].sqrt() * x0) / (1 - abar[step]).sqrt()
         if guidance is not None and guidance.window[0] <= step < guidance.window[1]:
             var = (1 - abar[step]).expand(shape[0], 1)
+            x0 = _hold(x0, fixed)
             x0 = x0 + _guided_shift(guidance, x0, t, var)
         if i + 1 < len(grid):
             s = grid[i + 1]

@@ -62,8 +62,7 @@ class TreeKinematics(torch.nn.Module):
         self.bodies = sorted(tree)
         self.slot = {b: i for i, b in enumerate(self.bodies)}
         self._parent = [self.slot.get(int(m.body_parentid[b]), -1) for b in self.bodies]
-        t = lambda a: torch.as_tensor(np.asarray(a), dtype=dtype)  # noqa: E731
-        self._t = t
+        t = self._t
         self._pos = [t(m.body_pos[b]) for b in self.bodies]
         self._rot = [t(quat_to_matrix(m.body_quat[b])) for b in self.bodies]
         self._joints = []
@@ -79,6 +78,9 @@ class TreeKinematics(torch.nn.Module):
                 js.append((kind, k, fixed.get(j, 0.0), t(m.jnt_pos[j]), t(m.jnt_axis[j]),
                            float(m.qpos0[m.jnt_qposadr[j]])))
             self._joints.append(js)
+
+    def _t(self, a) -> torch.Tensor:
+        return torch.as_tensor(np.asarray(a), dtype=self.dtype)
 
     def chain(self, q: torch.Tensor, R_root: torch.Tensor, p_root: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Body positions (B, nb, 3) and rotations (B, nb, 3, 3), in ``self.bodies`` order, for

@@ -68,11 +68,24 @@ def _seed(seed: int, episode) -> int:
                .generate_state(1)[0])
 
 
+def _sha256(path: str) -> str:
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
 class _Recorder:
     """The measured joints of the episode so far, and the scene tokens of its cloud."""
 
     model: torch.nn.Module
     seed: int
+    checkpoint: str
+    settings: dict
+
+    def identity(self) -> dict:
+        """What made this planner's rows: plan-eval records it, so a resume with another
+        checkpoint or other settings is refused."""
+        return {"checkpoint_sha256": _sha256(self.checkpoint), "settings": self.settings}
 
     def reset(self, episode) -> None:
         self._q: list[np.ndarray] = []
@@ -108,7 +121,13 @@ class DiffusionPlanner(_Recorder):
                  collision_below_t: int | None = None, seed: int = 0, threads: int | None = 1):
         from policies.train_planner import build
 
-        self.model = build(checkpoint.load(ckpt or default_checkpoint("diffusion"), KINDS["diffusion"]))
+        self.checkpoint = ckpt or default_checkpoint("diffusion")
+        self.model = build(checkpoint.load(self.checkpoint, KINDS["diffusion"]))
+        self.settings = {"fixed_frames": fixed_frames, "lookahead": lookahead, "replan_every": replan_every,
+                         "ddim_steps": ddim_steps, "objective": objective, "planning_scale": planning_scale,
+                         "collision_scale": collision_scale, "clip": clip, "window": list(window),
+                         "collision_points": collision_points, "collision_margin": collision_margin,
+                         "guide_frames": guide_frames, "collision_below_t": collision_below_t, "seed": seed}
         H = self.model.horizon
         if not 1 <= fixed_frames < H:
             raise ValueError(f"fixed_frames {fixed_frames}: use 1 .. {H - 1} for this planner's horizon {H}")
@@ -171,8 +190,9 @@ class BCPlanner(_Recorder):
     def __init__(self, ckpt: str | None = None, seed: int = 0, threads: int | None = 1):
         from policies.train_planner import build
 
-        self.model = build(checkpoint.load(ckpt or default_checkpoint("bc"), KINDS["bc"]))
-        self.seed = seed
+        self.checkpoint = ckpt or default_checkpoint("bc")
+        self.model = build(checkpoint.load(self.checkpoint, KINDS["bc"]))
+        self.seed, self.settings = seed, {"seed": seed}
         if threads:
             torch.set_num_threads(threads)
 

@@ -142,12 +142,33 @@ def _window_error(model, data, k=6):
         for s in range(0, len(path) - 1, 4):
             w = path[torch.arange(s - k + 1, s - k + 1 + model.horizon).clamp(0, len(path) - 1)]
             plan = model.sample(tokens, data.goals[p], w[:k], 1, torch.Generator().manual_seed(0))[0]
-            assert torch.equal(plan[:k], w[:k])  # inpainting keeps the history exactly
             errs.append((plan[k:] - w[k:]).abs().mean().item())
     return float(np.mean(errs))
 
 
-def test_a_tiny_planner_overfits_its_scene_and_inpainting_keeps_the_history(clutter, tiny):
+def test_guidance_reads_the_held_entries_and_leaves_them_held():
+    """phi sees the fixed values (not the model's guess of them), in both samplers."""
+    sched = linear_schedule(10)
+    mask = torch.zeros(6, dtype=torch.bool)
+    mask[:2] = True
+    values = torch.full((3, 6), 2.5)
+    seen = []
+
+    def phi(x, t):
+        seen.append(x[:, :2].detach().clone())
+        return ((x - 1.0) ** 2).sum(-1)
+
+    from policies.diffusion import Guidance
+
+    g = Guidance(phi, scale=1.0, clip=0.1, form="appendix", mask=(~mask).float())
+    model = lambda x, t: 0.3 * x  # noqa: E731
+    for x in (sample_ddpm(model, sched, (3, 6), torch.Generator().manual_seed(0), g, fixed=(mask, values)),
+              sample_ddim(model, sched, (3, 6), torch.Generator().manual_seed(0), 4, g, fixed=(mask, values))):
+        assert torch.equal(x[:, :2], values[:, :2])
+    assert seen and all(torch.equal(v, values[:, :2]) for v in seen)
+
+
+def test_a_tiny_planner_overfits_its_scene(clutter, tiny):
     from policies.trajectory_diffusion import TrajectoryDiffusion
 
     ck = checkpoint.load(tiny["diffusion"], "arm-diffusion")
@@ -191,7 +212,9 @@ def test_checkpoint_round_trip_and_errors(clutter, tiny, tmp_path):
             DiffusionPlanner(str(path))
     with pytest.raises(ValueError, match="fixed_frames 16"):
         DiffusionPlanner(str(tiny["diffusion"]), fixed_frames=16)
-    assert train_main(["--kind", "arm-bc", "--scenes", str(clutter), "--out", str(shipped), "--steps", "1",
+    with pytest.raises(checkpoint.CheckpointError, match="shipped checkpoint"):
+        train(clutter, shipped, TINY, steps=400, progress=False)
+    assert train_main(["--kind", "arm-diffusion", "--scenes", str(clutter), "--out", str(shipped), "--steps", "1",
                        "--quiet"]) == 2
 
 
@@ -215,6 +238,19 @@ def test_plan_eval_scores_the_learned_planners_deterministically(clutter, tiny, 
     assert main(["plan-eval", "--planner", "diffusion", "--checkpoint", str(tiny["diffusion"]), "--scenes",
                  str(clutter), "--out", str(tmp_path / "d"), "--param", "no_such=1", "--quiet"]) == 2
     assert "no_such" in capsys.readouterr().err
+    # the same options but another file at the checkpoint's path: the resume is refused
+    import shutil
+
+    mine = tmp_path / "mine.pt"
+    shutil.copy(tiny["diffusion"], mine)
+    args = ["plan-eval", "--planner", "diffusion", "--checkpoint", str(mine), "--scenes", str(clutter), "--split",
+            "test", "--problems-per-scene", "1", "--out", str(tmp_path / "f"), "--param", "max_steps=3",
+            "--param", "fixed_frames=4", "--param", "ddim_steps=2", "--quiet"]
+    assert main(args) == 0
+    checkpoint.ship(tiny["diffusion"], mine, "arm-diffusion")  # same weights, other bytes
+    capsys.readouterr()
+    assert main(args) == 2
+    assert "planner_identity" in capsys.readouterr().err
     assert main(["plan-eval", "--planner", "l2", "--scenes", str(clutter), "--out", str(tmp_path / "e"),
                  "--param", "fixed_frames=3", "--quiet"]) == 2
 

@@ -156,9 +156,13 @@ def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Pa
     ``max_scenes``: the split's first N scenes only (a tuning slice)."""
     from harness.parallel import worker_pool
 
+    if max_scenes is not None and max_scenes < 1:
+        raise DatasetError(f"max_scenes must be at least 1, not {max_scenes}")
     options = dict(planner_options or {})
     # Built here once: a bad name, option or checkpoint fails before any work is done.
-    per_scene_seed = getattr(resolve_planner(planner, options), "seeded_per_scene", False)
+    built = resolve_planner(planner, options)
+    per_scene_seed = getattr(built, "seeded_per_scene", False)
+    identity = built.identity() if callable(getattr(built, "identity", None)) else None
     spec = (planner, json.dumps(options, sort_keys=True))
     root = Path(scenes).resolve()
     ds = load_dataset(root)
@@ -171,7 +175,8 @@ def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Pa
         tasks += [(str(root), sid, k, spec, config.to_dict()) for k in range(n)][:problems_per_scene]
     if not tasks:
         raise DatasetError(f"split {split!r} of {root} has no problems")
-    meta = {"planner": planner, **({"planner_options": options} if options else {}), "scenes": str(root), "dataset": ds["meta"], "split": split,
+    meta = {"planner": planner, **({"planner_options": options} if options else {}),
+            **({"planner_identity": identity} if identity is not None else {}), "scenes": str(root), "dataset": ds["meta"], "split": split,
             "problems_per_scene": problems_per_scene, **({"max_scenes": max_scenes} if max_scenes else {}),
             "config": config.to_dict()}
     store = ResultStore(out, "plans.jsonl", meta)
