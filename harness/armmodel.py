@@ -39,27 +39,13 @@ class ArmDescription:
 @lru_cache(maxsize=None)
 def arm_description(n_points: int = 4000) -> ArmDescription:
     """The Franka Panda of the clutter benchmark; ``n_points`` surface samples in all, by area."""
-    import trimesh
-
-    from harness.sim.scene import _geom_trimesh
+    from harness.sim.scene import sample_collision_geoms
 
     m = franka_spec().compile()
     jids = np.array([m.joint(n).id for n in ARM_JOINTS])
     base = m.body("panda0_link0").id
     fixed = {j: FINGERS_OPEN for j in range(m.njnt) if j not in set(jids.tolist())}
-    picked, meshes = [], []
-    for g in range(m.ngeom):
-        if m.geom_bodyid[g] != base and (m.geom_contype[g] or m.geom_conaffinity[g]):
-            tm = _geom_trimesh(m, g)
-            if tm is not None:
-                picked.append(g)
-                meshes.append(tm)
-    areas = np.array([tm.area for tm in meshes])
-    counts = np.maximum(4, np.round(n_points * areas / areas.sum()).astype(int))
-    rng = np.random.default_rng(0)
-    geoms = []
-    for g, tm, c in zip(picked, meshes, counts):
-        p, face = trimesh.sample.sample_surface(tm, int(c), seed=rng)
-        geoms.append(CollisionGeom(g, int(m.geom_bodyid[g]), np.asarray(p), np.asarray(tm.face_normals[face])))
+    picked, pts, nrm = sample_collision_geoms(m, lambda g: m.geom_bodyid[g] != base, n_points, min_per_geom=4)
+    geoms = [CollisionGeom(g, int(m.geom_bodyid[g]), p, n) for g, p, n in zip(picked, pts, nrm)]
     return ArmDescription(joint_names=ARM_JOINTS, joint_limits=m.jnt_range[jids].copy(), model=m, joint_ids=jids,
                           fixed_qpos=fixed, base_body=base, ee_site=m.site(EE_SITE).id, geoms=tuple(geoms))

@@ -194,6 +194,29 @@ def _geom_trimesh(m: mujoco.MjModel, g: int) -> trimesh.Trimesh | None:
     return None
 
 
+def sample_collision_geoms(m: mujoco.MjModel, keep, n_points: int, min_per_geom: int = 1
+                           ) -> tuple[list[int], list[np.ndarray], list[np.ndarray]]:
+    """Surface samples of the collision geoms g with ``keep(g)``, ``n_points`` in all by area (at
+    least ``min_per_geom`` each), in each geom's frame, seeded with 0: the geom ids, and each
+    geom's points (P, 3) and outward normals (P, 3)."""
+    geoms, meshes = [], []
+    for g in range(m.ngeom):
+        if keep(g) and (m.geom_contype[g] or m.geom_conaffinity[g]):
+            tm = _geom_trimesh(m, g)
+            if tm is not None:
+                geoms.append(g)
+                meshes.append(tm)
+    areas = np.array([tm.area for tm in meshes])
+    counts = np.maximum(min_per_geom, np.round(n_points * areas / areas.sum()).astype(int))
+    rng = np.random.default_rng(0)
+    pts, nrm = [], []
+    for tm, c in zip(meshes, counts):
+        p, face = trimesh.sample.sample_surface(tm, int(c), seed=rng)
+        pts.append(np.asarray(p))
+        nrm.append(np.asarray(tm.face_normals[face]))
+    return geoms, pts, nrm
+
+
 def _hand_bodies(m: mujoco.MjModel, mount: int) -> set[int]:
     out = {mount}
     for b in range(m.nbody):
@@ -266,21 +289,7 @@ def scene_from_model(hand: HandSpec, obj: ObjectAsset, m: mujoco.MjModel,
     T_mount_root = make_T(d.xmat[rb].reshape(3, 3), d.xpos[rb])
 
     hb = _hand_bodies(m, mocap_body)
-    geoms, meshes = [], []
-    for g in range(m.ngeom):
-        if m.geom_bodyid[g] in hb and (m.geom_contype[g] or m.geom_conaffinity[g]):
-            tm = _geom_trimesh(m, g)
-            if tm is not None:
-                geoms.append(g)
-                meshes.append(tm)
-    areas = np.array([tm.area for tm in meshes])
-    counts = np.maximum(1, np.round(n_hand_points * areas / areas.sum()).astype(int))
-    rng = np.random.default_rng(0)
-    pts, nrm = [], []
-    for tm, c in zip(meshes, counts):
-        p, face = trimesh.sample.sample_surface(tm, int(c), seed=rng)
-        pts.append(np.asarray(p))
-        nrm.append(np.asarray(tm.face_normals[face]))
+    geoms, pts, nrm = sample_collision_geoms(m, lambda g: m.geom_bodyid[g] in hb, n_hand_points)
     object_geoms = np.array([g for g in range(m.ngeom) if m.geom_bodyid[g] == ob])
     return GraspScene(
         hand=hand, obj=obj, model=m,
