@@ -35,13 +35,18 @@ def rot6d_to_matrix(r6: torch.Tensor) -> torch.Tensor:
     return torch.stack([c1, c2, torch.cross(c1, c2, dim=-1)], dim=-1)
 
 
-def _axis_angle(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
-    """Rotation matrices (B, 3, 3) about a fixed unit ``axis`` (3,) by ``angle`` (B,)."""
-    x, y, z = axis
-    K = torch.tensor([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]], dtype=angle.dtype)
+def _skew(axis: np.ndarray, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
+    """K = [axis]_x and K @ K, for Rodrigues' formula about a fixed unit ``axis`` (3,)."""
+    x, y, z = (float(v) for v in axis)
+    K = torch.tensor([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]], dtype=dtype)
+    return K, K @ K
+
+
+def _axis_angle(K: torch.Tensor, KK: torch.Tensor, eye: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
+    """Rotation matrices (B, 3, 3) by ``angle`` (B,) about the axis whose skew matrix is K:
+    I + sin(angle) K + (1 - cos(angle)) K^2."""
     s, c = torch.sin(angle)[:, None, None], torch.cos(angle)[:, None, None]
-    eye = torch.eye(3, dtype=angle.dtype)
-    return eye + s * K + (1 - c) * (K @ K)
+    return eye + s * K + (1 - c) * KK
 
 
 class TreeKinematics(torch.nn.Module):
@@ -54,6 +59,7 @@ class TreeKinematics(torch.nn.Module):
         super().__init__()
         m, fixed = model, dict(fixed or {})
         self.dtype = dtype
+        self._eye = torch.eye(3, dtype=dtype)
         index = {int(j): k for k, j in enumerate(joint_ids)}
         tree = {root_body}
         for b in range(m.nbody):  # bodies come after their parents
@@ -75,8 +81,9 @@ class TreeKinematics(torch.nn.Module):
                 if j not in index and j not in fixed:
                     raise ValueError(f"{what}: joint {m.joint(j).name} is not in the joint vector")
                 k = index.get(j, None)
-                js.append((kind, k, fixed.get(j, 0.0), t(m.jnt_pos[j]), t(m.jnt_axis[j]),
-                           float(m.qpos0[m.jnt_qposadr[j]])))
+                anchor = t(m.jnt_pos[j]) if np.any(m.jnt_pos[j]) else None  # None: at the body origin
+                js.append((kind, k, fixed.get(j, 0.0), anchor, t(m.jnt_axis[j]), float(m.qpos0[m.jnt_qposadr[j]]),
+                           _skew(m.jnt_axis[j], dtype)))
             self._joints.append(js)
 
     def _t(self, a) -> torch.Tensor:
@@ -94,11 +101,14 @@ class TreeKinematics(torch.nn.Module):
             else:
                 R = Rs[par] @ self._rot[i]
                 p = ps[par] + Rs[par] @ self._pos[i]
-            for kind, k, held, anchor_local, axis, q0 in self._joints[i]:
+            for kind, k, held, anchor_local, axis, q0, (K, KK) in self._joints[i]:
                 angle = (q[:, k] if k is not None else torch.full(q.shape[:1], held, dtype=q.dtype)) - q0
                 if kind == _HINGE:
+                    if anchor_local is None:
+                        R = R @ _axis_angle(K, KK, self._eye, angle)
+                        continue
                     anchor = p + R @ anchor_local
-                    R = R @ _axis_angle(axis, angle)
+                    R = R @ _axis_angle(K, KK, self._eye, angle)
                     p = anchor - R @ anchor_local
                 else:
                     p = p + (R @ axis) * angle[:, None]
