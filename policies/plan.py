@@ -87,6 +87,11 @@ class _Recorder:
         checkpoint or other settings is refused."""
         return {"checkpoint_sha256": _sha256(self.checkpoint), "settings": self.settings}
 
+    def rebuild_options(self) -> dict:
+        """``checkpoint`` and every setting: ``make`` with these gives an equal planner, whatever
+        ``checkpoints/defaults.json`` says by then (plan-eval's workers are built from them)."""
+        return {"checkpoint": self.checkpoint, **self.settings}
+
     def reset(self, episode) -> None:
         self._q: list[np.ndarray] = []
         self._tokens = None

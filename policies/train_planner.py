@@ -8,30 +8,26 @@
 Windows of the training split's expert paths (``policies.plan_data``), a few scenes per batch,
 each scene encoded once; Adam on the model's loss (eps-prediction with the history held clean
 for the diffusion planner, the next step's mean-squared error for BC). The rate, its cosine
-decay, the weight average and the checkpoint (``policies.checkpoint``: written every
-``--save-every`` steps and at the end; the same command resumes from it, and refuses other
-data, configuration or options) work as in ``policies.train``. Losses go to ``OUT.log.csv``.
+decay, the weight average, the checkpoint (written every ``--save-every`` steps and at the
+end; the same command resumes from it, and refuses other data, configuration or options) and
+the loss log ``OUT.log.csv`` are the shared loop of ``policies.train_loop``, as for the grasp
+generators.
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
-import math
 import sys
-import time
 from dataclasses import fields
 from pathlib import Path
 
-import numpy as np
 import torch
-from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
-from tqdm import tqdm
 
 from harness.api import DatasetError, arm_description
 from policies import checkpoint
 from policies.bc_planner import BCConfig, BCPolicy
 from policies.plan_data import PathData
+from policies.train_loop import FOREVER, Run, check_schedule, fit
 from policies.trajectory_diffusion import PlannerConfig, TrajectoryDiffusion
 
 KINDS = {"arm-diffusion": (PlannerConfig, TrajectoryDiffusion), "arm-bc": (BCConfig, BCPolicy)}
@@ -57,95 +53,31 @@ def build(ck: dict):
     return model.eval()
 
 
-def train(scenes: str | Path, out: str | Path, config=PlannerConfig(), steps: int = 10**9, minutes: float = 30.0,
+def train(scenes: str | Path, out: str | Path, config=PlannerConfig(), steps: int = FOREVER, minutes: float = 30.0,
           batch: int = 64, lr: float = 3e-4, seed: int = 0, save_every: int = 250, progress: bool = True,
           command: str = "", scenes_per_batch: int = 8, lr_decay: str = "none", ema: float = 0.0,
           max_scenes: int | None = None) -> dict:
-    if lr_decay not in ("none", "cosine"):
-        raise ValueError(f"lr_decay must be 'none' or 'cosine', not {lr_decay!r}")
-    if lr_decay == "cosine" and steps >= 10**9:
-        raise ValueError("lr_decay 'cosine' needs a finite number of steps")
-    if not 0.0 <= ema < 1.0:
-        raise ValueError(f"ema must lie in [0, 1), not {ema}")
+    check_schedule(steps, lr_decay, ema)
     options = {"lr": lr, "batch": batch, "scenes_per_batch": scenes_per_batch, "lr_decay": lr_decay, "ema": ema,
                "decay_steps": steps if lr_decay == "cosine" else None, "max_scenes": max_scenes}
     torch.manual_seed(seed)
-    out = Path(out)
     data = PathData.load(scenes, "train", max_scenes)
     kind = next(k for k, (c, _) in KINDS.items() if isinstance(config, c))
     stats = _stats(data)
     model = KINDS[kind][1](config, stats["mean"].numpy(), stats["std"].numpy(), stats["limits"].numpy(),
                            stats["step_std"].numpy())
     groups = [model.group(c) for c in data.clouds]
-    opt = torch.optim.Adam(model.parameters(), lr=lr)
-    averaged = AveragedModel(model, multi_avg_fn=get_ema_multi_avg_fn(ema), use_buffers=True) if ema else None
-    gen = torch.Generator().manual_seed(seed)
-    step, losses = 0, []
-    if out.exists():
-        ck = checkpoint.load(out, kind)
-        if "optimizer" not in ck:
-            raise checkpoint.CheckpointError(f"{out} is a shipped checkpoint (no optimizer state) and cannot be "
-                                             "resumed; use another --out")
-        if ck["data_sha256"] != data.sha256 or ck["config"] != config.to_dict():
-            raise checkpoint.CheckpointError(f"{out} was trained on other data or another configuration; "
-                                             "use another --out")
-        if ck["options"] != options:
-            raise checkpoint.CheckpointError(f"{out} was trained with other options ({ck['options']}); "
-                                             "use another --out")
-        if averaged is not None:
-            model.load_state_dict(ck["raw_model"])
-            averaged.module.load_state_dict(ck["model"])
-            averaged.n_averaged.fill_(int(ck["ema_n"]))
-        else:
-            model.load_state_dict(ck["model"])
-        opt.load_state_dict(ck["optimizer"])
-        gen.set_state(ck["generator"])
-        step, losses = int(ck["step"]), list(ck["losses"])
-    log = out.with_name(out.stem + ".log.csv")
 
-    def save() -> None:
-        weights = {"model": model.state_dict()} if averaged is None else {
-            "model": averaged.module.state_dict(), "raw_model": model.state_dict(), "ema_n": int(averaged.n_averaged)}
-        checkpoint.save(out, {"kind": kind, "config": config.to_dict(), **stats, **weights,
-                              "optimizer": opt.state_dict(), "generator": gen.get_state(), "step": step,
-                              "losses": losses, "data_sha256": data.sha256, "command": command,
-                              "n_train": data.n_paths, "scenes": str(scenes), "train_scenes": data.scene_ids,
-                              "options": options})
+    def batch_loss(gen: torch.Generator) -> torch.Tensor:
+        td, clouds, chosen = data.batch(batch, gen, model.horizon, model.fixed_range, scenes_per_batch)
+        return model.loss(td["traj"], td["goal"], td["k"], td["scene_index"], clouds, gen,
+                          [groups[c] for c in chosen.tolist()])
 
-    t0 = time.perf_counter()
-    new_log = not log.exists() or step == 0
-    with open(log, "w" if new_log else "a", newline="") as f, \
-            tqdm(total=steps if steps < 10**9 else None, initial=step, desc=f"train {kind}",
-                 disable=not progress, file=sys.stderr) as bar:
-        w = csv.writer(f)
-        if new_log:
-            w.writerow(["step", "loss", "seconds"])
-        model.train()
-        while step < steps and time.perf_counter() - t0 < minutes * 60:
-            if lr_decay == "cosine":
-                for g in opt.param_groups:
-                    g["lr"] = lr * 0.5 * (1.0 + math.cos(math.pi * step / steps))
-            td, clouds, chosen = data.batch(batch, gen, model.horizon, model.fixed_range, scenes_per_batch)
-            loss = model.loss(td["traj"], td["goal"], td["k"], td["scene_index"], clouds, gen,
-                              [groups[c] for c in chosen.tolist()])
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-            if averaged is not None:
-                averaged.update_parameters(model)
-            step += 1
-            value = loss.item()
-            losses.append(value)
-            w.writerow([step, f"{value:.6f}", f"{time.perf_counter() - t0:.1f}"])
-            bar.update(1)
-            bar.set_postfix(loss=f"{value:.4f}")
-            if step % save_every == 0:
-                f.flush()
-                save()
-    save()
-    return {"out": str(out), "steps": step, "last_loss": losses[-1] if losses else None,
-            "mean_last_100": float(np.mean(losses[-100:])) if losses else None,
-            "seconds_this_run": round(time.perf_counter() - t0, 1), "log": str(log)}
+    run = Run(Path(out), kind, config.to_dict(), data.sha256, options,
+              meta={**stats, "command": command, "n_train": data.n_paths, "scenes": str(scenes),
+                    "train_scenes": data.scene_ids})
+    return fit(model, batch_loss, run, steps=steps, minutes=minutes, lr=lr, lr_decay=lr_decay, ema=ema, seed=seed,
+               save_every=save_every, progress=progress)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -158,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenes", required=True, help="a clutter-make dataset (its train split is used)")
     ap.add_argument("--out", required=True, help="checkpoint path (reruns resume)")
     ap.add_argument("--max-scenes", type=int, default=None, help="the first N training scenes only")
-    ap.add_argument("--steps", type=int, default=10**9, help="stop after this many steps")
+    ap.add_argument("--steps", type=int, default=FOREVER, help="stop after this many steps")
     ap.add_argument("--minutes", type=float, default=30.0, help="stop after this much wall clock")
     ap.add_argument("--batch", type=int, default=64)
     ap.add_argument("--scenes-per-batch", type=int, default=8)
@@ -180,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--minutes and --lr must be positive")
     if not 0.0 <= args.ema < 1.0:
         ap.error("--ema must lie in [0, 1)")
-    if args.lr_decay == "cosine" and args.steps >= 10**9:
+    if args.lr_decay == "cosine" and args.steps >= FOREVER:
         ap.error("--lr-decay cosine needs --steps")
     try:
         config = config_cls(**{f.name: getattr(args, f.name) for f in fields(config_cls)})

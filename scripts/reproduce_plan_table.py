@@ -8,10 +8,12 @@ directory) and writes OUT/table.md with, per row: success_rate, reach_rate, mean
 (failures as 300), collision rate, max penetration, mean path length, ms per planning step,
 and the exact command that gives the row.
 
-Main rows: BC, l2, the diffusion planner as shipped (planning guidance), with collision
-guidance added (``COLLISION``), without guidance, the goal planner, the OMPL expert. Ablations of the shipped diffusion planner, one setting changed at a time: fixed
-history frames (1, 15, 31, 47, 63 of 64), planner scale (0.1 .. 0.4), the five objectives,
-and the sampler (DDPM over all T steps, DDIM on 10 and 5).
+Main rows: BC, l2, the diffusion planner as shipped (planning and collision guidance), with
+planning guidance only, without guidance, the goal planner, the OMPL expert. Ablations of the
+shipped diffusion planner, one setting changed at a time: fixed history frames (1, 15, 31, 47,
+63 of 64), planner scale (0.1 .. 0.4, and the shipped one), the five objectives, and the
+sampler (DDPM over all T steps, DDIM on 10 and 5). An ablation row whose setting is the
+shipped one is the shipped run (the same results directory).
 """
 
 from __future__ import annotations
@@ -28,26 +30,32 @@ COLUMNS = ("success_rate", "reach_rate", "mean_steps", "collision_rate", "max_pe
            "planning_time_ms_per_step")
 
 
-COLLISION = {"collision_scale": 300.0, "guide_frames": 16, "collision_points": 256, "collision_below_t": 10}
+PLANNING_ONLY = {"collision_scale": 0.0, "guide_frames": None}
 
 
 def rows(ablations: bool) -> list[tuple[str, str, str, dict]]:
-    """(section, label, planner, options) per row."""
+    """(section, label, planner, options) per row; options that equal the shipped settings are
+    dropped, so a row at the shipped setting is the shipped run."""
     main = [("main", "BC", "bc", {}), ("main", "L2", "l2", {}),
-            ("main", "ours (planning guidance, as shipped)", "diffusion", {}),
-            ("main", "ours + collision guidance", "diffusion", COLLISION),
+            ("main", "ours (planning + collision guidance, as shipped)", "diffusion", {}),
+            ("main", "ours, planning guidance only", "diffusion", PLANNING_ONLY),
             ("main", "ours, no guidance", "diffusion_no_guidance", {}),
             ("main", "goal (blind)", "goal", {}), ("main", "OMPL expert", "ompl", {})]
     if not ablations:
         return main
+    from policies.plan import shipped_settings
     from policies.plan_guidance import OBJECTIVES
 
+    shipped = shipped_settings("diffusion")
     out = [("fixed frames", f"k = {k} of 64", "diffusion", {"fixed_frames": k}) for k in (1, 15, 31, 47, 63)]
-    out += [("planner scale", f"scale {s}", "diffusion", {"planning_scale": s}) for s in (0.1, 0.2, 0.3, 0.4)]
+    scales = sorted({0.1, 0.2, 0.3, 0.4, shipped.get("planning_scale", 0.2)})
+    out += [("planner scale", f"scale {s}", "diffusion", {"planning_scale": s}) for s in scales]
     out += [("objective", name, "diffusion", {"objective": name}) for name in OBJECTIVES]
     out += [("sampler", "DDPM, all T steps", "diffusion", {"ddim_steps": None}),
             ("sampler", "DDIM, 10 steps", "diffusion", {"ddim_steps": 10}),
             ("sampler", "DDIM, 5 steps", "diffusion", {"ddim_steps": 5})]
+    out = [(sec, label + (" (shipped)" if all(shipped.get(k, object()) == v for k, v in o.items()) else ""), pl,
+            {k: v for k, v in o.items() if shipped.get(k, object()) != v}) for sec, label, pl, o in out]
     return main + out
 
 

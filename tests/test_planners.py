@@ -218,6 +218,22 @@ def test_checkpoint_round_trip_and_errors(clutter, tiny, tmp_path):
                        "--quiet"]) == 2
 
 
+def test_workers_rebuild_the_planner_the_main_process_resolved(tiny, monkeypatch):
+    """plan-eval's workers are built from rebuild_options, so defaults.json edited mid-run changes nothing."""
+    from harness.arm.planners import make_planner
+    from policies import plan
+
+    for name in ("diffusion", "diffusion_no_guidance", "bc"):
+        built = make_planner(name, {"checkpoint": str(tiny[name.split("_")[0]]), "seed": 3})
+        monkeypatch.setattr(plan, "shipped_settings", lambda planner: {"fixed_frames": 2, "collision_scale": 5.0,
+                                                                       "objective": "neg_l1_last"})
+        again = make_planner(name, built.rebuild_options())
+        assert again.settings == built.settings and again.identity() == built.identity()
+        if name == "diffusion":  # the patch would have changed a planner built from the options alone
+            assert make_planner(name, {"checkpoint": str(tiny["diffusion"])}).settings["fixed_frames"] == 2
+        monkeypatch.undo()
+
+
 def test_plan_eval_scores_the_learned_planners_deterministically(clutter, tiny, tmp_path, capsys):
     opts = {"checkpoint": str(tiny["diffusion"]), "fixed_frames": 4, "ddim_steps": 3, "collision_scale": 1.0}
     from harness.arm.execute import ExecConfig

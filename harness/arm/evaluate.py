@@ -163,7 +163,9 @@ def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Pa
     built = resolve_planner(planner, options)
     per_scene_seed = getattr(built, "seeded_per_scene", False)
     identity = built.identity() if callable(getattr(built, "identity", None)) else None
-    spec = (planner, json.dumps(options, sort_keys=True))
+    # A learned planner's workers get every setting this process resolved, not its defaults again.
+    rebuild = getattr(built, "rebuild_options", None)
+    spec = (planner, json.dumps(rebuild() if callable(rebuild) else options, sort_keys=True))
     root = Path(scenes).resolve()
     ds = load_dataset(root)
     ids = scene_ids(root, split)[:max_scenes]
