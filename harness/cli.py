@@ -15,6 +15,7 @@ import sys
 
 from harness.arm.dataset import DatasetError
 from harness.contract import InputError
+from harness.ray_pool import RayUnavailable
 from harness.results import ResumeMismatch
 from harness.sim.render import RenderError
 
@@ -37,6 +38,15 @@ def _params(pairs: list[str]) -> dict:
     return out
 
 
+def _backend(args):
+    """The --backend flags as a ``harness.parallel.Backend``; Ray missing fails here, in one line."""
+    from harness.parallel import Backend
+
+    b = Backend(args.backend, args.ray_address, args.ray_task_size)
+    b.check()
+    return b
+
+
 def _protocol(args):
     from harness.grasp.protocol import get_protocol
 
@@ -47,6 +57,7 @@ def _protocol(args):
 
 
 def cmd_grasp_eval(args) -> int:
+    backend = _backend(args)
     from pathlib import Path
 
     from harness.grasp.evaluate import evaluate_file
@@ -66,7 +77,8 @@ def cmd_grasp_eval(args) -> int:
                                          Path(args.out) / "policy_grasps.npz", hand=args.hand or "shadow",
                                          source=args.policy)
     summary = evaluate_file(args.grasps, args.out, _protocol(args), hand=args.hand,
-                            workers=args.workers, stats=args.stats, progress=not args.quiet)
+                            workers=args.workers, stats=args.stats, progress=not args.quiet,
+                            backend=backend)
     keys = ("n_grasps", "n_invalid", "n_unstable", "success_rate", "success_rate_pen_ok", "success_rate_within_sigma",
             "share_within_sigma", "diversity_rad", "penetration_mm_mean", "penetration_mm_mean_success",
             "self_penetration_mm_mean", "contact_links_mean")
@@ -76,6 +88,7 @@ def cmd_grasp_eval(args) -> int:
 
 
 def cmd_grasp_synth(args) -> int:
+    backend = _backend(args)
     from harness.grasp.synth import synthesize
     from harness.sim.objects import expand_object_refs
 
@@ -87,7 +100,7 @@ def cmd_grasp_synth(args) -> int:
         raise InputError(f"--object-scale must be a finite number > 0, got {args.object_scale}")
     report = synthesize(objects, args.n_per_object, args.out, hand=args.hand, protocol=_protocol(args),
                         workers=args.workers, seed=args.seed, progress=not args.quiet,
-                        object_scale=args.object_scale)
+                        object_scale=args.object_scale, backend=backend)
     print(json.dumps(report, indent=2))
     return 0
 
@@ -151,6 +164,7 @@ def cmd_grasp_gen(args) -> int:
 
 
 def cmd_clutter_make(args) -> int:
+    backend = _backend(args)
     from harness.arm.dataset import make_dataset
     from harness.arm.problems import ProblemConfig, parse_mix
 
@@ -160,12 +174,13 @@ def cmd_clutter_make(args) -> int:
         raise InputError(f"bad --problems: {e}") from None
     report = make_dataset(args.out, n_scenes=args.n_scenes, seed=args.seed, n_test=args.n_test,
                           trajectories_per_scene=args.trajectories_per_scene, workers=args.workers,
-                          progress=not args.quiet, problem_config=problems)
+                          progress=not args.quiet, problem_config=problems, backend=backend)
     print(json.dumps(report, indent=2))
     return 0
 
 
 def cmd_plan_eval(args) -> int:
+    backend = _backend(args)
     import dataclasses
     from pathlib import Path
 
@@ -186,7 +201,8 @@ def cmd_plan_eval(args) -> int:
     try:
         s = evaluate_planner(args.planner or args.policy, args.scenes, args.split, args.out, config=config,
                              workers=args.workers, problems_per_scene=args.problems_per_scene,
-                             progress=not args.quiet, planner_options=options, max_scenes=args.max_scenes)
+                             progress=not args.quiet, planner_options=options, max_scenes=args.max_scenes,
+                             backend=backend)
     except ValueError as e:  # a bad planner option or checkpoint (CheckpointError is a ValueError)
         raise InputError(" ".join(str(e).split())) from None
     keys = ("n_problems", "n_invalid", "n_unstable", "success_rate", "reach_rate", "mean_steps", "collision_rate",
@@ -279,6 +295,16 @@ def build_parser() -> argparse.ArgumentParser:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="cmd", required=True)
 
+    def backend_args(sp):
+        sp.add_argument("--backend", choices=("local", "ray"), default="local",
+                        help="local: a process pool here (default); ray: tasks on a Ray cluster, the same rows "
+                             '(pip install -e ".[ray]")')
+        sp.add_argument("--ray-address", default=None,
+                        help="with --backend ray: the cluster to join (auto: the one `ray start` began here; "
+                             "default: start a local instance with --workers CPUs)")
+        sp.add_argument("--ray-task-size", type=int, default=None,
+                        help="with --backend ray: inputs per Ray task (default: the command's own chunking)")
+
     def protocol_args(sp):
         sp.add_argument("--protocol", default=DEFAULT_PROTOCOL,
                         help="strict (default), scenediffuser or dexgraspbench (README: the test protocols)")
@@ -301,6 +327,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="joint mean/std JSON from grasp-synth for the sigma levels; default: the shipped "
                         "training stats of the hand; 'none' turns the sigma levels off")
     protocol_args(e)
+    backend_args(e)
     e.set_defaults(fn=cmd_grasp_eval)
 
     s = sub.add_parser("grasp-synth", help="data engine: sample grasps that pass the push test",
@@ -314,6 +341,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--hand", choices=["shadow", "panda-gripper"], default="shadow", help="the hand to make grasps for")
     s.add_argument("--seed", type=int, default=0, help="a built-in object's candidates come from (seed, its index), a mesh's from (seed, its bytes and scale)")
     protocol_args(s)
+    backend_args(s)
     s.set_defaults(fn=cmd_grasp_synth)
 
     gg = sub.add_parser("grasp-gen", help="generate grasps with a trained generator or the copy baseline",
@@ -359,6 +387,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--out", required=True, help="dataset directory (reruns resume)")
     c.add_argument("--workers", type=int, default=1, help="parallel worker processes")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
+    backend_args(c)
     c.set_defaults(fn=cmd_clutter_make)
 
     pe = sub.add_parser("plan-eval", help="score a planner by closed-loop execution",
@@ -378,6 +407,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "fixed_frames=15, planning_scale=0.2, ddim_steps=10); repeatable")
     pe.add_argument("--workers", type=int, default=1, help="parallel worker processes")
     pe.add_argument("--quiet", action="store_true", help="no progress bar")
+    backend_args(pe)
     pe.set_defaults(fn=cmd_plan_eval)
 
     r = sub.add_parser("render", help="off-screen video of push tests or plan executions (MP4 or GIF)",
@@ -435,7 +465,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.fn(args)
-    except (InputError, ResumeMismatch, DatasetError, RenderError, ValueError) as e:
+    except (InputError, ResumeMismatch, DatasetError, RenderError, RayUnavailable, ValueError) as e:
         message = " ".join(str(e).split())  # one line, whatever the exception held
         print(f"harness {args.cmd}: error: {message}", file=sys.stderr)
         return EXIT_INPUT

@@ -30,6 +30,7 @@ from harness.arm.expert import ExpertConfig
 from harness.arm.ik import IKConfig
 from harness.arm.problems import Problem, ProblemConfig
 from harness.arm.scene import ClutterScene, SceneConfig, make_scene, split_ids
+from harness.parallel import LOCAL, Backend
 
 VERSION = 3  # 2: IK goals and expert paths keep a clearance to the obstacles; 3: problem families
 
@@ -102,7 +103,8 @@ def _build_scene(args) -> dict:
 def make_dataset(out: str | Path, n_scenes: int = 200, seed: int = 0, n_test: int | None = None,
                  trajectories_per_scene: int = 50, workers: int = 1, progress: bool = True,
                  scene_config: SceneConfig = SceneConfig(), problem_config: ProblemConfig = ProblemConfig(),
-                 expert_config: ExpertConfig = ExpertConfig(), ik_config: IKConfig = IKConfig()) -> dict:
+                 expert_config: ExpertConfig = ExpertConfig(), ik_config: IKConfig = IKConfig(),
+                 backend: Backend = LOCAL) -> dict:
     from tqdm import tqdm
 
     from harness.parallel import worker_pool
@@ -138,7 +140,7 @@ def make_dataset(out: str | Path, n_scenes: int = 200, seed: int = 0, n_test: in
               disable=not progress, file=sys.stderr) as bar:
         if todo:
             # One fresh process per scene: OMPL's seed can only be set once per process.
-            with worker_pool(max(1, workers), maxtasksperchild=1) as pool:
+            with worker_pool(max(1, workers), maxtasksperchild=1, backend=backend) as pool:
                 for r in pool.imap_unordered(_build_scene, todo):
                     built.append(r)
                     bar.update(1)

@@ -34,6 +34,7 @@ from harness.arm.dataset import DatasetError, load_dataset, load_problems, load_
 from harness.arm.execute import Episode, ExecConfig, Executor
 from harness.arm.planners import LEARNED, PLANNERS, make_planner
 from harness.arm.scene import ArmModel
+from harness.parallel import LOCAL, Backend
 from harness.results import ResultStore, mean_or_none, write_json
 
 _WORKER: dict = {}
@@ -151,9 +152,11 @@ def summarize(rows: list[dict], config: ExecConfig) -> dict:
 
 def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Path,
                      config: ExecConfig = ExecConfig(), workers: int = 1, problems_per_scene: int | None = None,
-                     progress: bool = True, planner_options: dict | None = None, max_scenes: int | None = None) -> dict:
+                     progress: bool = True, planner_options: dict | None = None, max_scenes: int | None = None,
+                     backend: Backend = LOCAL) -> dict:
     """``planner_options``: ``checkpoint`` and keyword arguments of a learned planner;
-    ``max_scenes``: the split's first N scenes only (a tuning slice)."""
+    ``max_scenes``: the split's first N scenes only (a tuning slice); ``backend``: where the
+    episodes run (``harness.parallel``); the rows are the same on either."""
     from harness.parallel import worker_pool
 
     if max_scenes is not None and max_scenes < 1:
@@ -194,13 +197,14 @@ def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Pa
                 if t[1] in unfinished:
                     groups.setdefault(t[1], []).append(t[2])
             scene_tasks = [(str(root), sid, ks, spec, config.to_dict()) for sid, ks in groups.items()]
-            with worker_pool(max(1, workers), maxtasksperchild=1, preload=["harness.arm.evaluate"]) as pool:
+            with worker_pool(max(1, workers), maxtasksperchild=1, preload=["harness.arm.evaluate"],
+                             backend=backend) as pool:
                 for rows_of_scene in pool.imap_unordered(_scene_task, scene_tasks):
                     new = [r for r in rows_of_scene if r["index"] not in store]
                     for r in new:
                         store.append(r)
                     bar.update(len(new))
-        elif workers <= 1:
+        elif backend.is_local and workers <= 1:
             results = map(_episode_task, todo)
             for r in results:
                 store.append(r)
@@ -208,7 +212,7 @@ def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Pa
         else:
             # Whole scenes (in chunks) per task, so a worker compiles each of its scenes once.
             scene_tasks = _scene_chunks(todo, str(root), spec, config.to_dict())
-            with worker_pool(workers, preload=["harness.arm.evaluate"]) as pool:
+            with worker_pool(workers, preload=["harness.arm.evaluate"], backend=backend) as pool:
                 for rows_of_chunk in pool.imap_unordered(_scene_rows, scene_tasks):
                     for r in rows_of_chunk:
                         store.append(r)

@@ -19,7 +19,7 @@ from harness.contract import GraspFile, InputError, load_grasp_file, sigma_level
 from harness.grasp.metrics import summarize
 from harness.grasp.protocol import PushProtocol
 from harness.grasp.push_test import push_test
-from harness.parallel import worker_pool
+from harness.parallel import LOCAL, Backend, worker_pool
 from harness.results import ResultStore, write_json
 from harness.sim.hands import get_hand
 from harness.sim.objects import is_mesh_ref, resolve_object
@@ -100,8 +100,10 @@ def evaluate_file(
     workers: int = 1,
     stats: str | Path | None = "default",
     progress: bool = True,
+    backend: Backend = LOCAL,
 ) -> dict:
-    """Evaluate every row of a grasp file into ``out``; return the summary."""
+    """Evaluate every row of a grasp file into ``out``; return the summary. ``backend``: where
+    the push tests run (``harness.parallel``); the rows are the same on either."""
     grasps = Path(grasps)
     gf: GraspFile = load_grasp_file(grasps)
     if hand and gf.hand and hand != gf.hand:
@@ -156,11 +158,11 @@ def evaluate_file(
         bar.update(1)
 
     try:
-        if workers <= 1 or len(todo) <= 1:
+        if backend.is_local and (workers <= 1 or len(todo) <= 1):
             for t in todo:
                 record(_task(t))
         else:
-            with worker_pool(workers) as pool:
+            with worker_pool(workers, backend=backend) as pool:
                 for row in pool.imap_unordered(_task, todo, chunksize=1):
                     record(row)
     finally:

@@ -23,6 +23,7 @@ import numpy as np
 
 from harness.grasp.protocol import PushProtocol, get_protocol
 from harness.grasp.push_test import push_test
+from harness.parallel import LOCAL, Backend
 from harness.sim.scene import GraspScene, root_to_palm
 from harness.sim.transforms import axis_angle, inv_T, make_T, matrix_to_rot6d, rotation_between
 
@@ -181,6 +182,7 @@ def synthesize(
     objects: list[str], n_per_object: int, out: str | Path, hand: str = "shadow",
     protocol: PushProtocol | None = None, workers: int = 1, seed: int = 0,
     config: SynthConfig = SynthConfig(), progress: bool = True, object_scale: float = 1.0,
+    backend: Backend = LOCAL,
 ) -> dict:
     """Run the data engine over ``objects`` (built-in names or mesh paths); write the grasp
     file and its joint stats.
@@ -231,10 +233,11 @@ def synthesize(
     t0 = time.perf_counter()
     with tqdm(total=len(objects), initial=len(objects) - len(todo), desc="grasp-synth",
               unit="object", disable=not progress, file=sys.stderr) as bar:
-        if workers <= 1:
+        pool = None
+        if backend.is_local and workers <= 1:
             results = map(_synth_task, todo)
         else:
-            pool = worker_pool(workers)
+            pool = worker_pool(workers, backend=backend)
             results = pool.imap_unordered(_synth_task, todo)
         for r in results:
             if r.get("error"):
@@ -243,7 +246,7 @@ def synthesize(
             else:
                 store.append(r)
             bar.update(1)
-        if workers > 1:
+        if pool is not None:
             pool.close()
             pool.join()
     rows = store.finalize()

@@ -1,0 +1,127 @@
+"""The Ray backend: the same rows as the local pool, retried tasks, driver resume, the missing extra."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from harness.arm.dataset import make_dataset
+from harness.arm.evaluate import evaluate_planner
+from harness.cli import main
+from harness.grasp.evaluate import evaluate_file
+from harness.grasp.protocol import get_protocol
+from harness.grasp.synth import synthesize
+from harness.parallel import Backend
+
+ray = pytest.importorskip("ray", reason='the Ray extra (pip install -e ".[ray]")')
+RAY = Backend("ray")
+
+
+@pytest.fixture(scope="module", autouse=True)
+def local_ray():
+    from ray import cloudpickle
+
+    ray.init(num_cpus=2, include_dashboard=False, configure_logging=False, log_to_driver=False,
+             object_store_memory=80 * 2**20)
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the killing task below runs in workers
+    yield
+    ray.shutdown()
+
+
+def _rows(path, drop=("planning_time_ms_per_step",)):
+    return [{k: v for k, v in json.loads(x).items() if k not in drop} for x in path.read_text().splitlines()]
+
+
+@pytest.fixture(scope="module")
+def clutter(tmp_path_factory):
+    root = tmp_path_factory.mktemp("rayclutter") / "local"
+    make_dataset(root, n_scenes=2, n_test=1, trajectories_per_scene=2, workers=1, progress=False)
+    return root
+
+
+def test_clutter_make_on_ray_writes_the_local_files_byte_for_byte(clutter, tmp_path):
+    make_dataset(tmp_path / "ray", n_scenes=2, n_test=1, trajectories_per_scene=2, workers=2, progress=False,
+                 backend=RAY)
+    local = sorted(p.relative_to(clutter) for p in clutter.rglob("*") if p.is_file())
+    assert local == sorted(p.relative_to(tmp_path / "ray") for p in (tmp_path / "ray").rglob("*") if p.is_file())
+    for rel in local:
+        assert (clutter / rel).read_bytes() == (tmp_path / "ray" / rel).read_bytes(), rel
+
+
+@pytest.mark.parametrize("planner", ["l2", "ompl"])
+def test_plan_eval_on_ray_gives_the_local_rows(clutter, tmp_path, planner):
+    s_local = evaluate_planner(planner, clutter, "all", tmp_path / "local", workers=1, progress=False)
+    s_ray = evaluate_planner(planner, clutter, "all", tmp_path / "ray", workers=2, progress=False, backend=RAY)
+    assert _rows(tmp_path / "ray" / "plans.jsonl") == _rows(tmp_path / "local" / "plans.jsonl")
+    strip = lambda s: {k: v for k, v in s.items() if "time" not in k}  # noqa: E731
+    assert strip(s_ray) == strip(s_local) and s_ray["n_problems"] == 4
+
+
+def test_grasp_synth_and_grasp_eval_on_ray_give_the_local_results(tmp_path):
+    local = synthesize(["box_00", "union_03"], 6, tmp_path / "local.npz", progress=False)
+    on_ray = synthesize(["box_00", "union_03"], 6, tmp_path / "ray.npz", workers=2, progress=False, backend=RAY)
+    assert (tmp_path / "local.npz").read_bytes() == (tmp_path / "ray.npz").read_bytes()
+    assert local["n_grasps"] == on_ray["n_grasps"] >= 2
+    p = get_protocol()
+    a = evaluate_file(tmp_path / "local.npz", tmp_path / "ev_local", p, progress=False)
+    b = evaluate_file(tmp_path / "local.npz", tmp_path / "ev_ray", p, workers=2, progress=False,
+                      backend=Backend("ray", task_size=2))
+    assert (tmp_path / "ev_local" / "grasps.jsonl").read_bytes() == (tmp_path / "ev_ray" / "grasps.jsonl").read_bytes()
+    assert a == b
+
+
+def _dies_once(args):
+    """Kills its own worker process the first time it sees input 2 (a marker file remembers)."""
+    x, marker = args
+    if x == 2:
+        try:
+            os.close(os.open(marker, os.O_CREAT | os.O_EXCL))
+            os.kill(os.getpid(), signal.SIGKILL)
+        except FileExistsError:
+            pass
+    return x * x
+
+
+def test_a_killed_worker_has_its_task_retried_with_no_row_lost_or_doubled(tmp_path):
+    from harness.parallel import worker_pool
+
+    marker = str(tmp_path / "killed_once")
+    with worker_pool(2, backend=RAY) as pool:
+        out = sorted(pool.imap_unordered(_dies_once, [(x, marker) for x in range(6)]))
+    assert os.path.exists(marker)  # a worker did die
+    assert out == [x * x for x in range(6)]
+
+
+def test_a_killed_driver_resumes_to_the_local_rows(clutter, tmp_path):
+    evaluate_planner("l2", clutter, "all", tmp_path / "local", workers=1, progress=False)
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "harness.cli", "plan-eval", "--planner", "l2", "--scenes", str(clutter), "--split",
+           "all", "--out", str(out), "--workers", "1", "--backend", "ray", "--ray-task-size", "1", "--quiet"]
+    proc = subprocess.Popen(cmd, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline and not (out / "plans.jsonl").exists():
+        time.sleep(0.02)
+    while time.time() < deadline and (out / "plans.jsonl").read_text().count("\n") < 1:
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    partial = (out / "plans.jsonl").read_text().count("\n")
+    assert 1 <= partial < 4, "the driver was not killed mid-way"
+    evaluate_planner("l2", clutter, "all", out, workers=2, progress=False, backend=RAY)
+    assert _rows(out / "plans.jsonl") == _rows(tmp_path / "local" / "plans.jsonl")
+
+
+def test_without_ray_the_backend_exits_2_naming_the_extra(clutter, tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray now fails, as where it is not installed
+    assert main(["plan-eval", "--planner", "l2", "--scenes", str(clutter), "--out", str(tmp_path / "x"),
+                 "--backend", "ray", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and 'pip install -e ".[ray]"' in err
+    assert not (tmp_path / "x").exists()  # refused before any work
+    assert main(["plan-eval", "--planner", "l2", "--scenes", str(clutter), "--out", str(tmp_path / "y"),
+                 "--ray-address", "auto", "--quiet"]) == 2
+    assert "--backend ray" in capsys.readouterr().err
