@@ -43,7 +43,7 @@ def _backend(args):
     from harness.parallel import Backend
 
     b = Backend(args.backend, args.ray_address, args.ray_task_size)
-    b.check()
+    b.check(args.workers)
     return b
 
 

@@ -35,12 +35,13 @@ class Backend:
     def is_local(self) -> bool:
         return self.name == "local"
 
-    def check(self) -> None:
-        """Fail at once, in one line, if the backend cannot run (Ray missing)."""
+    def check(self, workers: int = 1) -> None:
+        """Fail at once, in one line, before any work, if the backend cannot run: Ray missing,
+        or its cluster out of reach (this connects to it, or starts the local instance)."""
         if not self.is_local:
-            from harness.ray_pool import _ray
+            from harness.ray_pool import connect
 
-            _ray()
+            connect(self.address, workers)
 
 
 LOCAL = Backend()

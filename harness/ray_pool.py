@@ -5,8 +5,11 @@ worker process and returns their results; at most ``workers`` tasks are in fligh
 stream back to the driver as tasks finish (``ray.wait``), so the driver stays the only writer
 of the result files, as with the local pool. A worker process that dies mid-task has its task
 rerun by Ray (``max_retries``), and the driver yields a task's results only once, when it
-finishes. ``fresh_process`` (the pool's ``maxtasksperchild=1``) runs every task, of one input,
-in a new process (``max_calls=1``), so a per-process seed (OMPL's) is set as in the local run.
+finishes. ``fresh_process`` (the pool's ``maxtasksperchild=1``) runs every task, of one input
+whatever the task size, in a worker that exits after it (``max_calls=1``), so a per-process seed
+(OMPL's) is set as in the local run; one command makes one pool, so no other task of the job
+has run in that worker before. A task's own exception is raised in the driver as it would be
+locally (Ray's wrapper removed).
 
 Ray is an optional extra (``pip install -e ".[ray]"``); without it ``RayUnavailable`` names
 what to install.
@@ -72,6 +75,7 @@ class RayPool:
 
     def imap_unordered(self, fn: Callable, iterable: Iterable, chunksize: int = 1) -> Iterator:
         ray = _ray()
+        self.terminate()  # the tasks of an abandoned earlier call
         size = 1 if self.fresh_process else (self.task_size or chunksize)
         items = iter(iterable)
         ref_fn = ray.put(fn)
@@ -86,7 +90,13 @@ class RayPool:
             pass
         while self._in_flight:
             ready, self._in_flight = ray.wait(self._in_flight, num_returns=1)
-            results = ray.get(ready[0])
+            try:
+                results = ray.get(ready[0])
+            except ray.exceptions.RayTaskError as e:
+                cause = getattr(e, "cause", None)
+                if isinstance(cause, BaseException):
+                    raise cause from None
+                raise
             submit()
             yield from results
 

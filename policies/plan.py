@@ -90,7 +90,7 @@ class _Recorder:
     def rebuild_options(self) -> dict:
         """``checkpoint`` and every setting: ``make`` with these gives an equal planner, whatever
         ``checkpoints/defaults.json`` says by then (plan-eval's workers are built from them)."""
-        return {"checkpoint": self.checkpoint, **self.settings}
+        return {"checkpoint": str(Path(self.checkpoint).resolve()), **self.settings}
 
     def reset(self, episode) -> None:
         self._q: list[np.ndarray] = []

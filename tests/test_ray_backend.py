@@ -96,6 +96,19 @@ def test_a_killed_worker_has_its_task_retried_with_no_row_lost_or_doubled(tmp_pa
     assert out == [x * x for x in range(6)]
 
 
+def _fails_on_3(x):
+    if x == 3:
+        raise ValueError("input 3 is bad")
+    return x
+
+
+def test_a_task_that_fails_raises_its_own_error_in_the_driver():
+    from harness.parallel import worker_pool
+
+    with worker_pool(2, backend=RAY) as pool, pytest.raises(ValueError, match=r"^input 3 is bad$"):
+        list(pool.imap_unordered(_fails_on_3, range(6)))
+
+
 def test_a_killed_driver_resumes_to_the_local_rows(clutter, tmp_path):
     evaluate_planner("l2", clutter, "all", tmp_path / "local", workers=1, progress=False)
     out = tmp_path / "killed"
