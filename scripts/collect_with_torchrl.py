@@ -1,9 +1,10 @@
 """Plug a policy into a TorchRL collector and log the benchmark's metrics.
 
-    python scripts/collect_with_torchrl.py [--frames 600] [--workers 2] [--log-dir results/torchrl]
+    python scripts/collect_with_torchrl.py [--frames 600] [--workers 2] [--log-dir results/torchrl] [--ray]
 
 Runs ``PlannerModule("l2")`` on ``FrankaClutterEnv`` through ``MultiSyncCollector`` (or
-``Collector`` with --workers 1), and logs reach rate, collision rate and mean reward per
+``Collector`` with --workers 1; with ``--ray``, TorchRL's ``RayCollector`` with --workers
+collectors on a local Ray instance, ``pip install -e ".[ray]"``), and logs reach rate, collision rate and mean reward per
 batch with TorchRL's ``CSVLogger``. Swap in any TensorDict module that honours the keys of
 ``harness.contract``.
 """
@@ -33,15 +34,30 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--log-dir", default="results/torchrl")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--ray", action="store_true", help="collect with torchrl's RayCollector")
     args = ap.parse_args()
     logger = CSVLogger("clutter_l2", log_dir=args.log_dir)
     # The harness's modules find episode starts from the "step" key, not from an InitTracker.
     kw = dict(frames_per_batch=args.frames_per_batch, total_frames=args.frames, auto_register_policy_transforms=False)
     # Workers build the policy from the factory: handing TorchRL 0.15 a module here makes
     # it start a weight-sync scheme that deadlocks at interpreter exit.
-    collector = (Collector(make_env, make_policy(), **kw) if args.workers <= 1
-                 else MultiSyncCollector([make_env] * args.workers, policy_factory=make_policy, **kw))
-    collector.set_seed(args.seed)  # each worker then starts at its own place in the problem list
+    if args.ray:
+        try:
+            from torchrl.collectors.distributed import RayCollector
+            import ray  # noqa: F401
+        except ImportError:
+            raise SystemExit('--ray needs Ray: pip install -e ".[ray]"') from None
+        n = max(1, args.workers)
+        collector = RayCollector([make_env] * n, policy_factory=make_policy, num_collectors=n,
+                                 frames_per_batch=args.frames_per_batch, total_frames=args.frames,
+                                 ray_init_config={"num_cpus": n, "include_dashboard": False, "log_to_driver": False},
+                                 remote_configs={"num_cpus": 1, "memory": 2 * 1024**3},
+                                 collector_kwargs={"auto_register_policy_transforms": False})
+        collector.set_seed(args.seed)
+    else:
+        collector = (Collector(make_env, make_policy(), **kw) if args.workers <= 1
+                     else MultiSyncCollector([make_env] * args.workers, policy_factory=make_policy, **kw))
+        collector.set_seed(args.seed)  # each worker then starts at its own place in the problem list
     for i, batch in enumerate(collector):
         nxt = batch["next"]
         ended = nxt["done"].squeeze(-1)

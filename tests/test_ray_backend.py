@@ -138,3 +138,13 @@ def test_without_ray_the_backend_exits_2_naming_the_extra(clutter, tmp_path, mon
     assert main(["plan-eval", "--planner", "l2", "--scenes", str(clutter), "--out", str(tmp_path / "y"),
                  "--ray-address", "auto", "--quiet"]) == 2
     assert "--backend ray" in capsys.readouterr().err
+
+
+def test_the_collector_example_collects_with_torchrls_ray_collector(tmp_path):
+    from pathlib import Path
+
+    script = Path(__file__).parents[1] / "scripts" / "collect_with_torchrl.py"
+    r = subprocess.run([sys.executable, str(script), "--ray", "--frames", "40", "--frames-per-batch", "20",
+                        "--workers", "1", "--log-dir", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "batch 0:" in r.stdout and "batch 1:" in r.stdout and "mean reward" in r.stdout
