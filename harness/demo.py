@@ -84,9 +84,10 @@ def run_demo(out: str | Path = "results/demo", workers: int = 2, progress: bool 
         generated[name] = evaluate_file(path, out / f"gen_{name}", protocol, workers=workers, progress=progress)
     scenes = out / "data" / "clutter"
     make_dataset(scenes, n_scenes=4, n_test=2, trajectories_per_scene=5, workers=workers, progress=progress)
+    learned = _learned_planners()
     plans = {p: evaluate_planner(p, scenes, "test", out / f"plan_{p}", workers=workers, progress=progress,
-                                 problems_per_scene=LEARNED_PER_SCENE if p in _learned_planners() else None)
-             for p in ("l2", "ompl", *_learned_planners())}
+                                 problems_per_scene=LEARNED_PER_SCENE if p in learned else None)
+             for p in ("l2", "ompl", *learned)}
     videos = out / "videos"
     if videos_skipped is None:
         from harness.video import render_grasps, render_plans

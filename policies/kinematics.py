@@ -104,12 +104,10 @@ class TreeKinematics(torch.nn.Module):
             for kind, k, held, anchor_local, axis, q0, (K, KK) in self._joints[i]:
                 angle = (q[:, k] if k is not None else torch.full(q.shape[:1], held, dtype=q.dtype)) - q0
                 if kind == _HINGE:
-                    if anchor_local is None:
-                        R = R @ _axis_angle(K, KK, self._eye, angle)
-                        continue
-                    anchor = p + R @ anchor_local
+                    anchor = None if anchor_local is None else p + R @ anchor_local
                     R = R @ _axis_angle(K, KK, self._eye, angle)
-                    p = anchor - R @ anchor_local
+                    if anchor is not None:
+                        p = anchor - R @ anchor_local
                 else:
                     p = p + (R @ axis) * angle[:, None]
             Rs.append(R)

@@ -53,11 +53,10 @@ def main() -> None:
                                  ray_init_config={"num_cpus": n, "include_dashboard": False, "log_to_driver": False},
                                  remote_configs={"num_cpus": 1, "memory": 2 * 1024**3},
                                  collector_kwargs={"auto_register_policy_transforms": False})
-        collector.set_seed(args.seed)
     else:
         collector = (Collector(make_env, make_policy(), **kw) if args.workers <= 1
                      else MultiSyncCollector([make_env] * args.workers, policy_factory=make_policy, **kw))
-        collector.set_seed(args.seed)  # each worker then starts at its own place in the problem list
+    collector.set_seed(args.seed)  # each local worker then starts at its own place in the problem list
     for i, batch in enumerate(collector):
         nxt = batch["next"]
         ended = nxt["done"].squeeze(-1)
