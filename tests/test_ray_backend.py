@@ -140,11 +140,19 @@ def test_without_ray_the_backend_exits_2_naming_the_extra(clutter, tmp_path, mon
     assert "--backend ray" in capsys.readouterr().err
 
 
-def test_the_collector_example_collects_with_torchrls_ray_collector(tmp_path):
+@pytest.mark.parametrize("env, frames, first_episodes", [("clutter", 40, {"[(0, 0)]", "[(1, 1)]"}),
+                                                       ("grasp", 4, {"[0]", "[5]"})])
+def test_the_collector_example_collects_both_envs_with_torchrls_ray_collector(tmp_path, env, frames, first_episodes):
     from pathlib import Path
 
     script = Path(__file__).parents[1] / "scripts" / "collect_with_torchrl.py"
-    r = subprocess.run([sys.executable, str(script), "--ray", "--frames", "40", "--frames-per-batch", "20",
-                        "--workers", "1", "--log-dir", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    r = subprocess.run([sys.executable, str(script), "--ray", "--env", env, "--frames", str(frames),
+                        "--frames-per-batch", str(frames // 4), "--workers", "2", "--log-dir", str(tmp_path)],
+                       capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
-    assert "batch 0:" in r.stdout and "batch 1:" in r.stdout and "mean reward" in r.stdout
+    batches = [line for line in r.stdout.splitlines() if line.startswith("batch ")]
+    assert len(batches) == 4 and all("mean_reward" in b for b in batches)
+    # the two remote collectors start at different places of the episode list
+    starts = {b.split("episodes ")[1].split(";")[0] for b in batches}
+    assert first_episodes <= starts, starts
+    assert "UserWarning" not in r.stderr
