@@ -17,7 +17,8 @@ Two ways to run, as the local pool's two:
   has its task rerun (``max_retries``).
 
 The driver yields a task's results once, when it has finished. A task's own exception is raised
-in the driver as it would be locally (Ray's wrapper removed).
+in the driver as it would be locally (Ray's wrapper removed); a task whose worker dies on every
+try raises ``WorkerLost``.
 
 Ray is an optional extra (``pip install -e ".[ray]"``); without it ``RayUnavailable`` names
 what to install.
@@ -25,15 +26,21 @@ what to install.
 
 from __future__ import annotations
 
+import socket
 from collections.abc import Callable, Iterable, Iterator
 from itertools import islice
 
 INSTALL = 'pip install -e ".[ray]"'
 QUEUE_DEPTH = 2
+PROBE_TIMEOUT_S = 5.0
 
 
 class RayUnavailable(RuntimeError):
     """Ray is not installed, or its cluster cannot be reached."""
+
+
+class WorkerLost(RuntimeError):
+    """A task's worker process died on every try (a crash in the simulator, or a lost node)."""
 
 
 def _ray():
@@ -44,13 +51,28 @@ def _ray():
     return ray
 
 
+def _probe(address: str) -> None:
+    """Refuse a HOST:PORT where nothing listens within ``PROBE_TIMEOUT_S``, before
+    ``ray.init``, which would retry for a minute or more."""
+    host, sep, port = address.rpartition(":")
+    if not sep or not port.isdigit() or "://" in address:
+        return  # "auto", "local", a ray:// client address: Ray's own checks answer
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=PROBE_TIMEOUT_S).close()
+    except OSError as e:
+        raise RayUnavailable(f"cannot reach the Ray cluster at {address}: nothing answers there "
+                             f"({e.strerror or type(e).__name__}); is `ray start --head` running?") from None
+
+
 def connect(address: str | None, workers: int) -> None:
-    """Join the Ray cluster at ``address`` ("auto": the one ``ray start`` began on this node),
-    or, with None, start a private local instance with ``workers`` CPUs; a process already
-    connected stays so."""
+    """Join the Ray cluster at ``address`` ("auto": the one ``ray start`` began on this node;
+    HOST:PORT: a head node's GCS, refused at once where nothing listens), or, with None, start a
+    private local instance with ``workers`` CPUs; a process already connected stays so."""
     ray = _ray()
     if ray.is_initialized():
         return
+    if address is not None:
+        _probe(address)
     kw = {"include_dashboard": False, "configure_logging": False, "ignore_reinit_error": True}
     try:
         if address is None:
@@ -128,6 +150,9 @@ class RayPool:
                 if isinstance(cause, BaseException):
                     raise cause from None
                 raise
+            except (ray.exceptions.RayActorError, ray.exceptions.WorkerCrashedError):
+                raise WorkerLost(f"a Ray worker process died {self.max_retries + 1} times running one task; the "
+                                 "rows written so far are kept, and a rerun resumes from them") from None
             submit(actor)
             yield from results
 

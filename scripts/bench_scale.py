@@ -1,7 +1,7 @@
 """The Ray backend against the local pool, in one run: throughput ratios and a 1 M-grasp projection.
 
     python scripts/bench_scale.py [--grasps FILE] [--n-grasps 480] [--scenes data/clutter]
-        [--max-scenes 16] [--repeats 3] [--synth-objects 4] [--ray-task-size K]
+        [--max-scenes 40] [--repeats 3] [--synth-objects 4] [--ray-task-size K]
         [--out results/bench_scale]
 
 Workloads, each a ``harness`` command run as a fresh process and timed whole (the interpreter,
@@ -58,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--grasps", type=Path, default=None)
     ap.add_argument("--n-grasps", type=int, default=480)
     ap.add_argument("--scenes", default="data/clutter")
-    ap.add_argument("--max-scenes", type=int, default=16)
+    ap.add_argument("--max-scenes", type=int, default=40)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--synth-objects", type=int, default=4)
     ap.add_argument("--ray-task-size", type=int, default=None)

@@ -96,6 +96,21 @@ def test_a_killed_worker_has_its_task_retried_with_no_row_lost_or_doubled(tmp_pa
     assert out == [x * x for x in range(6)]
 
 
+def _always_dies_on_1(x):
+    if x == 1:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return x
+
+
+@pytest.mark.parametrize("fresh_process", [False, True])
+def test_a_task_whose_worker_dies_on_every_try_is_a_named_error(fresh_process):
+    from harness.ray_pool import RayPool, WorkerLost
+
+    with RayPool(2, fresh_process=fresh_process, max_retries=1) as pool, \
+            pytest.raises(WorkerLost, match="died 2 times"):
+        list(pool.imap_unordered(_always_dies_on_1, range(4)))
+
+
 def _fails_on_3(x):
     if x == 3:
         raise ValueError("input 3 is bad")
@@ -138,6 +153,22 @@ def test_without_ray_the_backend_exits_2_naming_the_extra(clutter, tmp_path, mon
     assert main(["plan-eval", "--planner", "l2", "--scenes", str(clutter), "--out", str(tmp_path / "y"),
                  "--ray-address", "auto", "--quiet"]) == 2
     assert "--backend ray" in capsys.readouterr().err
+
+
+def test_a_cluster_address_where_nothing_listens_is_refused_at_once(clutter, tmp_path):
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        address = f"127.0.0.1:{sock.getsockname()[1]}"  # free once closed: nothing listens there
+    t = time.perf_counter()
+    r = subprocess.run([sys.executable, "-m", "harness.cli", "plan-eval", "--planner", "l2", "--scenes", str(clutter),
+                        "--out", str(tmp_path / "x"), "--backend", "ray", "--ray-address", address, "--quiet"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and time.perf_counter() - t < 30
+    err = r.stderr.strip()
+    assert err.count("\n") == 0 and address in err and "ray start --head" in err
+    assert not (tmp_path / "x").exists()
 
 
 @pytest.mark.parametrize("env, frames, first_episodes", [("clutter", 40, {"[(0, 0)]", "[(1, 1)]"}),
