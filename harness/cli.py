@@ -15,7 +15,7 @@ import sys
 
 from harness.arm.dataset import DatasetError
 from harness.contract import InputError
-from harness.ray_pool import RayUnavailable, WorkerLost
+from harness.ray_pool import RayTaskFailed, RayUnavailable
 from harness.results import ResumeMismatch
 from harness.sim.render import RenderError
 
@@ -465,7 +465,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.fn(args)
-    except (InputError, ResumeMismatch, DatasetError, RenderError, RayUnavailable, WorkerLost, ValueError) as e:
+    except (InputError, ResumeMismatch, DatasetError, RenderError, RayUnavailable, RayTaskFailed, ValueError) as e:
         message = " ".join(str(e).split())  # one line, whatever the exception held
         print(f"harness {args.cmd}: error: {message}", file=sys.stderr)
         return EXIT_INPUT

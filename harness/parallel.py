@@ -1,7 +1,7 @@
-"""Worker processes for the evaluators and data engines: a local pool, or Ray tasks.
+"""Worker processes for the evaluators and data engines: a local pool, or Ray workers.
 
 ``Backend`` says where the work runs: ``local`` (a forkserver pool on this machine) or ``ray``
-(tasks on a Ray cluster, ``harness.ray_pool``). Either way the evaluator's own worker
+(worker processes on a Ray cluster, ``harness.ray_pool``). Either way the evaluator's own worker
 functions run on its own task inputs, and the driver writes every result.
 """
 
@@ -54,7 +54,7 @@ PRELOAD = ["harness.grasp.evaluate", "harness.grasp.synth", "harness.arm.evaluat
 def worker_pool(workers: int, maxtasksperchild: int | None = None, preload: list[str] | None = None,
                 backend: Backend = LOCAL):
     """A process pool forked from a clean server that has the harness imported, or, with the
-    ray backend, a ``harness.ray_pool.RayPool`` of ``workers`` tasks in flight.
+    ray backend, a ``harness.ray_pool.RayPool`` of ``workers`` Ray worker processes.
 
     ``forkserver`` starts workers quickly without forking the caller, which may hold
     threads (torch, TorchRL). ``preload`` (default: every evaluator and data engine)

@@ -7,18 +7,23 @@ worker process and returns their results, which stream back to the driver as tas
 Two ways to run, as the local pool's two:
 
 - Long-lived workers (the pool's default): ``workers`` Ray actors of one CPU each, the pool's
-  processes. Each holds ``QUEUE_DEPTH`` tasks, so it starts its next task the moment one ends
-  instead of waiting for the driver's round trip (about 10 ms a task here); a process keeps its
-  caches (compiled models) across tasks as a pool worker does. An actor process that dies is
-  restarted by Ray and its unfinished tasks rerun (``max_restarts``, ``max_task_retries``).
+  processes. An actor gets work once Ray has placed it (so ``workers`` above the cluster's free
+  CPUs runs on those there are), then holds ``QUEUE_DEPTH`` tasks, so it starts its next task
+  the moment one ends instead of waiting for the driver's round trip (3 ms rather than 8 ms a
+  task here); its process keeps its caches (compiled models) across tasks, as a pool worker
+  does. An actor that dies is replaced and its unfinished tasks resubmitted; the death is charged
+  to the oldest of them, the one it was running (an actor runs its tasks in order).
 - ``fresh_process`` (the pool's ``maxtasksperchild=1``): every task, of one input whatever the
   task size, is a Ray task in a worker that exits after it (``max_calls=1``), so a per-process
-  seed (OMPL's) is set as in the local run; at most ``workers`` run at once. A worker that dies
-  has its task rerun (``max_retries``).
+  seed (OMPL's) is set as in the local run; at most ``workers`` run at once, and Ray reruns a
+  task whose worker dies.
 
-The driver yields a task's results once, when it has finished. A task's own exception is raised
-in the driver as it would be locally (Ray's wrapper removed); a task whose worker dies on every
-try raises ``WorkerLost``.
+Either way a task is tried at most ``max_retries + 1`` times; one whose worker dies on every try
+raises ``RayTaskFailed`` naming its first input, as does any other failure of Ray's (a lost node,
+the object store). The driver yields a task's results once, when it has finished. A task's own
+exception is raised in the driver as it would be locally (Ray's wrapper, which holds the remote
+traceback, chained as its cause). One ``imap_unordered`` runs at a time: a new call cancels the
+unfinished tasks of the last.
 
 Ray is an optional extra (``pip install -e ".[ray]"``); without it ``RayUnavailable`` names
 what to install.
@@ -26,9 +31,11 @@ what to install.
 
 from __future__ import annotations
 
+import os
 import socket
 from collections.abc import Callable, Iterable, Iterator
 from itertools import islice
+from typing import NamedTuple
 
 INSTALL = 'pip install -e ".[ray]"'
 QUEUE_DEPTH = 2
@@ -39,8 +46,9 @@ class RayUnavailable(RuntimeError):
     """Ray is not installed, or its cluster cannot be reached."""
 
 
-class WorkerLost(RuntimeError):
-    """A task's worker process died on every try (a crash in the simulator, or a lost node)."""
+class RayTaskFailed(RuntimeError):
+    """Ray could not finish a task: its worker died on every try (a crash in the simulator, a
+    lost node), or Ray itself failed (the object store, a worker that would not start)."""
 
 
 def _ray():
@@ -66,11 +74,13 @@ def _probe(address: str) -> None:
 
 def connect(address: str | None, workers: int) -> None:
     """Join the Ray cluster at ``address`` ("auto": the one ``ray start`` began on this node;
-    HOST:PORT: a head node's GCS, refused at once where nothing listens), or, with None, start a
-    private local instance with ``workers`` CPUs; a process already connected stays so."""
+    HOST:PORT: a head node's GCS, refused at once where nothing listens; None: ``RAY_ADDRESS``
+    if set), or else start a private local instance with ``workers`` CPUs. A process already
+    connected stays so."""
     ray = _ray()
     if ray.is_initialized():
         return
+    address = address or os.environ.get("RAY_ADDRESS") or None
     if address is not None:
         _probe(address)
     kw = {"include_dashboard": False, "configure_logging": False, "ignore_reinit_error": True}
@@ -95,8 +105,21 @@ class _Worker:
         return _run_task(fn, items)
 
 
+def _short(x, n: int = 80) -> str:
+    r = repr(x)
+    return r if len(r) <= n else r[:n] + "..."
+
+
+class _Job(NamedTuple):
+    actor: object  # None: a fresh-process task
+    chunk: list | None  # None: an actor's readiness probe
+    tries: int  # deaths charged to this chunk so far
+    seq: int  # submission order (an actor runs its tasks in this order)
+
+
 class RayPool:
-    """The subset of ``multiprocessing.Pool`` the evaluators use, over Ray actors or tasks."""
+    """The part of ``multiprocessing.Pool`` the evaluators use (``imap_unordered``,
+    ``terminate``, the context manager), over Ray actors or tasks."""
 
     def __init__(self, workers: int, address: str | None = None, fresh_process: bool = False,
                  task_size: int | None = None, max_retries: int = 3):
@@ -108,13 +131,26 @@ class RayPool:
         self.max_retries = max_retries
         if fresh_process:
             self._remote = ray.remote(num_cpus=1, max_retries=max_retries, max_calls=1)(_run_task)
+        else:
+            self._actor_cls = ray.remote(num_cpus=1, max_restarts=0, max_task_retries=0)(_Worker)
         self._actors: list = []
-        self._in_flight: dict = {}  # ref -> the actor running it (None: a task)
+        self._pending: dict = {}  # ObjectRef -> _Job
+        self._seq = 0
 
-    def _start_actors(self) -> None:
-        ray = _ray()
-        cls = ray.remote(num_cpus=1, max_restarts=self.max_retries, max_task_retries=self.max_retries)(_Worker)
-        self._actors = [cls.remote() for _ in range(self.workers)]
+    def _submit(self, actor, chunk: list | None, tries: int, ref_fn) -> None:
+        if chunk is None:
+            ref = actor.__ray_ready__.remote()
+        elif actor is None:
+            ref = self._remote.remote(ref_fn, chunk)
+        else:
+            ref = actor.run.remote(ref_fn, chunk)
+        self._seq += 1
+        self._pending[ref] = _Job(actor, chunk, tries, self._seq)
+
+    def _start_actor(self) -> None:
+        actor = self._actor_cls.remote()
+        self._actors.append(actor)
+        self._submit(actor, None, 0, None)
 
     def imap_unordered(self, fn: Callable, iterable: Iterable, chunksize: int = 1) -> Iterator:
         ray = _ray()
@@ -122,61 +158,104 @@ class RayPool:
         size = 1 if self.fresh_process else (self.task_size or chunksize)
         items = iter(iterable)
         ref_fn = ray.put(fn)
-        if not self.fresh_process and not self._actors:
-            self._start_actors()
+        retry: list[tuple[list, int]] = []  # chunks of dead actors, with their tries
+        failed_starts, exhausted = 0, False
 
-        def submit(actor) -> bool:
-            chunk = list(islice(items, size))
-            if chunk:
-                ref = (self._remote.remote(ref_fn, chunk) if actor is None
-                       else actor.run.remote(ref_fn, chunk))
-                self._in_flight[ref] = actor
-            return bool(chunk)
+        def next_chunk() -> tuple[list, int] | None:
+            nonlocal exhausted
+            if retry:
+                return retry.pop(0)
+            chunk = [] if exhausted else list(islice(items, size))
+            exhausted = not chunk
+            return (chunk, 0) if chunk else None
+
+        def running() -> bool:  # an unplaced actor's probe alone, once all work is out, is no reason to wait
+            return any(j.chunk is not None for j in self._pending.values()) or bool(self._pending) and (
+                bool(retry) or not exhausted)
+
+        def fill(actor) -> None:
+            while sum(j.actor is actor and j.chunk is not None for j in self._pending.values()) < QUEUE_DEPTH:
+                nxt = next_chunk()
+                if nxt is None:
+                    return
+                self._submit(actor, nxt[0], nxt[1], ref_fn)
 
         if self.fresh_process:
-            while len(self._in_flight) < self.workers and submit(None):
-                pass
+            while len(self._pending) < self.workers and (nxt := next_chunk()):
+                self._submit(None, nxt[0], 0, ref_fn)
         else:
-            for _ in range(QUEUE_DEPTH):
-                for actor in self._actors:
-                    submit(actor)
-        while self._in_flight:
-            ready, _ = ray.wait(list(self._in_flight), num_returns=1)
-            actor = self._in_flight.pop(ready[0])
+            while len(self._actors) < self.workers:
+                self._start_actor()
+        while running():
+            ready, _ = ray.wait(list(self._pending), num_returns=1)
+            job = self._pending.pop(ready[0])
+            first = _short(job.chunk[0]) if job.chunk else None
             try:
                 results = ray.get(ready[0])
             except ray.exceptions.RayTaskError as e:
                 cause = getattr(e, "cause", None)
                 if isinstance(cause, BaseException):
-                    raise cause from None
-                raise
-            except (ray.exceptions.RayActorError, ray.exceptions.WorkerCrashedError):
-                raise WorkerLost(f"a Ray worker process died {self.max_retries + 1} times running one task; the "
-                                 "rows written so far are kept, and a rerun resumes from them") from None
-            submit(actor)
-            yield from results
+                    raise cause from e
+                raise RayTaskFailed(f"the task of input {first} failed in Ray: {' '.join(str(e).split())[:200]}") from None
+            except ray.exceptions.RayActorError:
+                failed_starts += job.chunk is None
+                self._lost(job, retry, failed_starts)
+                continue
+            except ray.exceptions.WorkerCrashedError:
+                raise RayTaskFailed(f"a Ray worker process died {self.max_retries + 1} times running the task of "
+                                    f"input {first}; the rows written so far are kept") from None
+            except ray.exceptions.RayError as e:
+                raise RayTaskFailed(f"Ray could not finish the task of input {first}: {type(e).__name__}: "
+                                    f"{' '.join(str(e).split())[:200]}") from None
+            if job.actor is None:
+                if (nxt := next_chunk()) is not None:
+                    self._submit(None, nxt[0], 0, ref_fn)
+            else:
+                fill(job.actor)
+            if job.chunk is not None:
+                yield from results
+        assert not retry, "chunks of a dead actor were left unrun"
+
+    def _lost(self, job: _Job, retry: list, failed_starts: int) -> None:
+        """An actor died: the oldest of its unfinished tasks was running and is charged a try; all
+        go back to the queue, and a new actor takes the dead one's place."""
+        ray = _ray()
+        if job.actor not in self._actors:
+            return  # already handled, at its first failed task
+        if failed_starts > self.max_retries:
+            raise RayTaskFailed(f"Ray worker processes died {failed_starts} times before they could start")
+        jobs = sorted([job, *(j for j in self._pending.values() if j.actor is job.actor)], key=lambda j: j.seq)
+        for ref in [r for r, j in self._pending.items() if j.actor is job.actor]:
+            del self._pending[ref]
+        running = next((j for j in jobs if j.chunk is not None), None)
+        back = []
+        for j in jobs:
+            if j.chunk is None:
+                continue
+            tries = j.tries + (j is running)
+            if tries > self.max_retries:
+                raise RayTaskFailed(f"a Ray worker process died {tries} times running the task of input "
+                                    f"{_short(j.chunk[0])}; the rows written so far are kept")
+            back.append((j.chunk, tries))
+        retry[:0] = back
+        self._actors.remove(job.actor)
+        ray.kill(job.actor, no_restart=True)
+        self._start_actor()
 
     def _cancel(self) -> None:
         ray = _ray()
-        for ref, actor in self._in_flight.items():
-            if actor is None:
+        for ref, job in self._pending.items():
+            if job.actor is None:
                 ray.cancel(ref, force=True)
-        if any(a is not None for a in self._in_flight.values()):
+        if any(job.actor is not None for job in self._pending.values()):
             self._kill_actors()  # an actor's queued tasks go with it
-        self._in_flight = {}
+        self._pending = {}
 
     def _kill_actors(self) -> None:
         ray = _ray()
         for actor in self._actors:
             ray.kill(actor, no_restart=True)
         self._actors = []
-
-    def close(self) -> None:
-        if not self._in_flight:
-            self._kill_actors()
-
-    def join(self) -> None:
-        pass
 
     def terminate(self) -> None:
         self._cancel()

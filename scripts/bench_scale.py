@@ -5,7 +5,8 @@
         [--out results/bench_scale]
 
 Workloads, each a ``harness`` command run as a fresh process and timed whole (the interpreter,
-the pool's or the Ray workers' start, every task, the driver's writes) into a fresh directory:
+the pool's or the Ray workers' start, every task, the driver's writes; with 1 worker the local
+command works in its own process, without a pool) into a fresh directory:
 ``grasp-eval`` of ``--n-grasps`` rows (a data-engine file, its rows repeated), and ``plan-eval``
 of ``l2`` on the first ``--max-scenes`` test scenes. Each runs on the local pool and on a local
 Ray instance that this script starts once, before the timings, with 2 CPUs (the command joins it
@@ -53,6 +54,12 @@ def _timed(cmd: list[str]) -> float:
     return time.perf_counter() - t
 
 
+def _wait_for_free_cpus(ray, n: int, timeout_s: float = 60.0) -> None:
+    t = time.perf_counter()
+    while ray.available_resources().get("CPU", 0) < n and time.perf_counter() - t < timeout_s:
+        time.sleep(0.1)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--grasps", type=Path, default=None)
@@ -93,6 +100,7 @@ def main(argv: list[str] | None = None) -> int:
             for r in range(args.repeats):
                 for label in (("local", "ray") if r % 2 == 0 else ("ray", "local")):
                     out = work / f"{name.replace(' ', '_')}_{label}{w}_{r}"
+                    _wait_for_free_cpus(ray, 2)  # the last Ray run's workers gone
                     seconds = _timed([*command(out), "--workers", str(w), *backends[label]])
                     rows = _rows(out / rows_file)
                     first = first or rows

@@ -7,9 +7,9 @@
 grasp`` runs the shipped guided diffusion generator (``policies.shipped:diffusion``) on
 ``GraspEnv`` over the test objects, one frame an episode. The collector is
 ``MultiSyncCollector`` (``Collector`` with --workers 1; with ``--ray``, TorchRL's
-``RayCollector`` with --workers remote collectors on a local Ray instance, ``pip install -e
-".[ray]"``). Worker i of n starts at episode seed + i x (episodes / n) of the env's list, set by
-its env factory. Reach rate, collision rate and mean reward per batch (grasp: success rate,
+``RayCollector`` with --workers remote collectors on a local Ray instance, in sync mode, ``pip
+install -e ".[ray]"``); every batch holds each worker's share of its frames. Worker i of n starts
+at episode seed + i x (episodes / n) of the (unbatched) env's list, set by its env factory. Reach rate, collision rate and mean reward per batch (grasp: success rate,
 penetration and the invalid count) go to TorchRL's ``CSVLogger``. Swap in any TensorDict
 module that honours the keys of ``harness.contract``.
 """
@@ -114,7 +114,10 @@ def main() -> None:
         # Each remote collector builds its own policy from the factory: no weights to sync.
         for text in ("The policy is not an nn.Module", "RayCollector iteration started before weight"):
             warnings.filterwarnings("ignore", message=text, category=UserWarning)
-        collector = RayCollector(factories, policy_factory=make_policy, num_collectors=n,
+        if per_batch % n:
+            raise SystemExit(f"--ray with {n} workers needs --frames-per-batch a multiple of {n}, not {per_batch}")
+        # sync: every batch holds each remote collector's share, as MultiSyncCollector's does
+        collector = RayCollector(factories, policy_factory=make_policy, num_collectors=n, sync=True,
                                  frames_per_batch=per_batch, total_frames=frames,
                                  ray_init_config={"num_cpus": n, "include_dashboard": False, "log_to_driver": False},
                                  remote_configs={"num_cpus": 1, "memory": 2 * 1024**3},

@@ -86,29 +86,65 @@ def _dies_once(args):
     return x * x
 
 
-def test_a_killed_worker_has_its_task_retried_with_no_row_lost_or_doubled(tmp_path):
+@pytest.mark.parametrize("fresh_process", [False, True])
+def test_a_killed_worker_has_its_task_retried_with_no_row_lost_or_doubled(tmp_path, fresh_process):
     from harness.parallel import worker_pool
 
     marker = str(tmp_path / "killed_once")
-    with worker_pool(2, backend=RAY) as pool:
+    with worker_pool(2, maxtasksperchild=1 if fresh_process else None, backend=RAY) as pool:
         out = sorted(pool.imap_unordered(_dies_once, [(x, marker) for x in range(6)]))
     assert os.path.exists(marker)  # a worker did die
     assert out == [x * x for x in range(6)]
 
 
-def _always_dies_on_1(x):
+def test_more_workers_than_cpus_run_on_the_cpus_there_are():
+    from harness.ray_pool import RayPool
+
+    with RayPool(3) as pool:  # the instance has 2 CPUs: the third actor is never placed
+        assert sorted(pool.imap_unordered(abs, range(-8, 0))) == list(range(1, 9))
+
+
+def _always_dies_on_1(args):
+    """Notes each try in a log file, and kills its worker process on input 1."""
+    x, log = args
+    with open(log, "a") as f:
+        f.write(f"{x}\n")
     if x == 1:
         os.kill(os.getpid(), signal.SIGKILL)
     return x
 
 
 @pytest.mark.parametrize("fresh_process", [False, True])
-def test_a_task_whose_worker_dies_on_every_try_is_a_named_error(fresh_process):
-    from harness.ray_pool import RayPool, WorkerLost
+def test_a_task_whose_worker_dies_on_every_try_is_a_named_error(tmp_path, fresh_process):
+    from harness.ray_pool import RayPool, RayTaskFailed
 
-    with RayPool(2, fresh_process=fresh_process, max_retries=1) as pool, \
-            pytest.raises(WorkerLost, match="died 2 times"):
-        list(pool.imap_unordered(_always_dies_on_1, range(4)))
+    log = tmp_path / "tries.log"
+    # one actor, so input 2 waits in its queue behind input 1 and dies with it, uncharged
+    with RayPool(1 if not fresh_process else 2, fresh_process=fresh_process, max_retries=2) as pool, \
+            pytest.raises(RayTaskFailed, match=r"died 3 times running the task of input \(1, "):
+        list(pool.imap_unordered(_always_dies_on_1, [(x, str(log)) for x in range(4)]))
+    assert log.read_text().split().count("1") == 3  # max_retries + 1 tries of input 1, no more
+
+
+def _inputs_1_and_2_die_twice(args):
+    x, log = args
+    with open(log, "a") as f:
+        f.write(f"{x}\n")
+    if x in (1, 2) and open(log).read().split().count(str(x)) <= 2:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return x
+
+
+def test_a_death_is_charged_to_the_running_task_not_to_those_queued_behind_it(tmp_path):
+    from harness.ray_pool import RayPool
+
+    log = tmp_path / "tries.log"
+    # One actor: input 2 waits behind input 1 through input 1's two deaths, then dies twice
+    # itself. Charged to the running task only, each has 2 deaths, within max_retries=2.
+    with RayPool(1, max_retries=2) as pool:
+        assert sorted(pool.imap_unordered(_inputs_1_and_2_die_twice, [(x, str(log)) for x in range(4)])) == [0, 1, 2, 3]
+    tries = log.read_text().split()
+    assert tries.count("1") == 3 and tries.count("0") == tries.count("3") == 1
 
 
 def _fails_on_3(x):
@@ -171,19 +207,17 @@ def test_a_cluster_address_where_nothing_listens_is_refused_at_once(clutter, tmp
     assert not (tmp_path / "x").exists()
 
 
-@pytest.mark.parametrize("env, frames, first_episodes", [("clutter", 40, {"[(0, 0)]", "[(1, 1)]"}),
-                                                       ("grasp", 4, {"[0]", "[5]"})])
-def test_the_collector_example_collects_both_envs_with_torchrls_ray_collector(tmp_path, env, frames, first_episodes):
+@pytest.mark.parametrize("env, frames, first_batch", [("clutter", 40, "[(0, 0), (1, 1)]"), ("grasp", 4, "[0, 5]")])
+def test_the_collector_example_collects_both_envs_with_torchrls_ray_collector(tmp_path, env, frames, first_batch):
     from pathlib import Path
 
     script = Path(__file__).parents[1] / "scripts" / "collect_with_torchrl.py"
     r = subprocess.run([sys.executable, str(script), "--ray", "--env", env, "--frames", str(frames),
-                        "--frames-per-batch", str(frames // 4), "--workers", "2", "--log-dir", str(tmp_path)],
+                        "--frames-per-batch", str(frames // 2), "--workers", "2", "--log-dir", str(tmp_path)],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
     batches = [line for line in r.stdout.splitlines() if line.startswith("batch ")]
-    assert len(batches) == 4 and all("mean_reward" in b for b in batches)
-    # the two remote collectors start at different places of the episode list
-    starts = {b.split("episodes ")[1].split(";")[0] for b in batches}
-    assert first_episodes <= starts, starts
+    assert len(batches) == 2 and all("mean_reward" in b for b in batches)
+    # a batch holds both remote collectors' frames; they start at different places of the list
+    assert batches[0].startswith(f"batch 0: episodes {first_batch};"), batches[0]
     assert "UserWarning" not in r.stderr

@@ -15,6 +15,7 @@ For each candidate:
 
 from __future__ import annotations
 
+from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -233,22 +234,15 @@ def synthesize(
     t0 = time.perf_counter()
     with tqdm(total=len(objects), initial=len(objects) - len(todo), desc="grasp-synth",
               unit="object", disable=not progress, file=sys.stderr) as bar:
-        pool = None
-        if backend.is_local and workers <= 1:
-            results = map(_synth_task, todo)
-        else:
-            pool = worker_pool(workers, backend=backend)
-            results = pool.imap_unordered(_synth_task, todo)
-        for r in results:
-            if r.get("error"):
-                skipped[r["object"]] = r["error"]
-                print(f"grasp-synth: skipping {r['object']}: {r['error']}", file=sys.stderr)
-            else:
-                store.append(r)
-            bar.update(1)
-        if pool is not None:
-            pool.close()
-            pool.join()
+        in_process = backend.is_local and workers <= 1
+        with nullcontext() if in_process else worker_pool(workers, backend=backend) as pool:
+            for r in map(_synth_task, todo) if in_process else pool.imap_unordered(_synth_task, todo):
+                if r.get("error"):
+                    skipped[r["object"]] = r["error"]
+                    print(f"grasp-synth: skipping {r['object']}: {r['error']}", file=sys.stderr)
+                else:
+                    store.append(r)
+                bar.update(1)
     rows = store.finalize()
     qpos = [q for r in rows for q in r["qpos"]]
     names = [r["object"] for r in rows for _ in r["qpos"]]
