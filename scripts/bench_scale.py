@@ -2,7 +2,7 @@
 
     python scripts/bench_scale.py [--grasps FILE] [--n-grasps 480] [--scenes data/clutter]
         [--max-scenes 40] [--repeats 3] [--synth-objects 4] [--ray-task-size K]
-        [--out results/bench_scale]
+        [--workloads grasp-eval,plan-eval] [--workers 1,2] [--out results/bench_scale]
 
 Workloads, each a ``harness`` command run as a fresh process and timed whole (the interpreter,
 the pool's or the Ray workers' start, every task, the driver's writes; with 1 worker the local
@@ -18,7 +18,7 @@ gives each pair's ratio and their median. The rows of every run are checked equa
 Then ``grasp-synth`` on ``--synth-objects`` training objects with one local worker gives grasps
 per second per core, and the driver's write rate is timed on rows of the data engine's size; the
 projection of a 1 M-grasp ``grasp-synth`` on N nodes of C cores is 1e6 / (rate per core x C x N
-x the lower median ratio at 2 workers), unless the driver's write rate is lower. Results go to
+x the lowest median ratio), unless the driver's write rate is lower. Results go to
 OUT/bench_scale.json.
 """
 
@@ -67,6 +67,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenes", default="data/clutter")
     ap.add_argument("--max-scenes", type=int, default=40)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--workloads", default="grasp-eval,plan-eval", help="a comma list: the cells to time")
+    ap.add_argument("--workers", default="1,2", help="a comma list of worker counts")
     ap.add_argument("--synth-objects", type=int, default=4)
     ap.add_argument("--ray-task-size", type=int, default=None)
     ap.add_argument("--out", type=Path, default=Path("results/bench_scale"))
@@ -92,10 +94,14 @@ def main(argv: list[str] | None = None) -> int:
                                                     "--split", "test", "--max-scenes", str(args.max_scenes),
                                                     "--out", str(out), "--quiet"]),
     }
+    chosen, counts = args.workloads.split(","), [int(x) for x in args.workers.split(",")]
+    if unknown := [x for x in chosen if x not in ("grasp-eval", "plan-eval")]:
+        raise SystemExit(f"--workloads: unknown {unknown}; use grasp-eval, plan-eval")
+    loads = {k: v for k, v in loads.items() if k.split()[0] in chosen}
     report: dict = {"ray_task_size": args.ray_task_size, "repeats": args.repeats, "workloads": {}}
     for name, (rows_file, command) in loads.items():
         res, first = {}, None
-        for w in (1, 2):
+        for w in counts:
             runs = {"local": [], "ray": []}
             for r in range(args.repeats):
                 for label in (("local", "ray") if r % 2 == 0 else ("ray", "local")):
@@ -125,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
     for i in range(400):
         store.append({**row, "index": i})
     writes_per_s = 400 * 25 / (time.perf_counter() - t)
-    eff = min(r["2 worker(s)"]["median_ratio"] for r in report["workloads"].values())
+    eff = min(c["median_ratio"] for r in report["workloads"].values() for c in r.values())
     proj = {}
     for nodes in (1, 10, 100):
         cores = 16 * nodes
