@@ -11,8 +11,9 @@ Two ways to run, as the local pool's two:
   CPUs runs on those there are), then holds ``QUEUE_DEPTH`` tasks, so it starts its next task
   the moment one ends instead of waiting for the driver's round trip (3 ms rather than 8 ms a
   task here); its process keeps its caches (compiled models) across tasks, as a pool worker
-  does. An actor that dies is replaced and its unfinished tasks resubmitted; the death is charged
-  to the oldest of them, the one it was running (an actor runs its tasks in order).
+  does. An actor that dies is replaced: its results that got out are kept, its other tasks are
+  resubmitted, and the death is charged to the oldest of those, the one it was running (an
+  actor runs its tasks in order).
 - ``fresh_process`` (the pool's ``maxtasksperchild=1``): every task, of one input whatever the
   task size, is a Ray task in a worker that exits after it (``max_calls=1``), so a per-process
   seed (OMPL's) is set as in the local run; at most ``workers`` run at once, and Ray reruns a
@@ -105,9 +106,15 @@ class _Worker:
         return _run_task(fn, items)
 
 
-def _short(x, n: int = 80) -> str:
-    r = repr(x)
-    return r if len(r) <= n else r[:n] + "..."
+def _input(job) -> str:
+    """The job's first input, for a message (cut at 80 characters)."""
+    r = repr(job.chunk[0]) if job.chunk else "none (a worker's start)"
+    return r if len(r) <= 80 else r[:80] + "..."
+
+
+def _died(tries: int, job) -> RayTaskFailed:
+    return RayTaskFailed(f"a Ray worker process died {tries} times running the task of input {_input(job)}; "
+                         "the rows written so far are kept")
 
 
 class _Job(NamedTuple):
@@ -189,24 +196,12 @@ class RayPool:
         while running():
             ready, _ = ray.wait(list(self._pending), num_returns=1)
             job = self._pending.pop(ready[0])
-            first = _short(job.chunk[0]) if job.chunk else None
             try:
-                results = ray.get(ready[0])
-            except ray.exceptions.RayTaskError as e:
-                cause = getattr(e, "cause", None)
-                if isinstance(cause, BaseException):
-                    raise cause from e
-                raise RayTaskFailed(f"the task of input {first} failed in Ray: {' '.join(str(e).split())[:200]}") from None
+                results = self._get(ready[0], job)
             except ray.exceptions.RayActorError:
                 failed_starts += job.chunk is None
-                self._lost(job, retry, failed_starts)
+                yield from self._lost(job, retry, failed_starts)
                 continue
-            except ray.exceptions.WorkerCrashedError:
-                raise RayTaskFailed(f"a Ray worker process died {self.max_retries + 1} times running the task of "
-                                    f"input {first}; the rows written so far are kept") from None
-            except ray.exceptions.RayError as e:
-                raise RayTaskFailed(f"Ray could not finish the task of input {first}: {type(e).__name__}: "
-                                    f"{' '.join(str(e).split())[:200]}") from None
             if job.actor is None:
                 if (nxt := next_chunk()) is not None:
                     self._submit(None, nxt[0], 0, ref_fn)
@@ -216,31 +211,60 @@ class RayPool:
                 yield from results
         assert not retry, "chunks of a dead actor were left unrun"
 
-    def _lost(self, job: _Job, retry: list, failed_starts: int) -> None:
-        """An actor died: the oldest of its unfinished tasks was running and is charged a try; all
-        go back to the queue, and a new actor takes the dead one's place."""
+    def _get(self, ref, job: _Job):
+        """The task's results; its own exception as it would be raised locally; Ray's failures as
+        ``RayTaskFailed``, except an actor's death (``RayActorError``), which the caller handles."""
+        ray = _ray()
+        try:
+            return ray.get(ref)
+        except ray.exceptions.RayTaskError as e:
+            cause = getattr(e, "cause", None)
+            if isinstance(cause, BaseException):
+                raise cause from e
+            raise RayTaskFailed(f"the task of input {_input(job)} failed in Ray: {' '.join(str(e).split())[:200]}") from None
+        except ray.exceptions.RayActorError:
+            raise
+        except ray.exceptions.WorkerCrashedError:
+            raise _died(self.max_retries + 1, job) from None
+        except ray.exceptions.RayError as e:
+            raise RayTaskFailed(f"Ray could not finish the task of input {_input(job)}: {type(e).__name__}: "
+                                f"{' '.join(str(e).split())[:200]}") from None
+
+    def _lost(self, job: _Job, retry: list, failed_starts: int) -> list:
+        """An actor died. Its other tasks end too (a result that got out, or the death): the
+        results that got out are returned; of the rest, the oldest was running and is charged a
+        try, and all go back to the queue; a new actor takes the dead one's place."""
         ray = _ray()
         if job.actor not in self._actors:
-            return  # already handled, at its first failed task
+            return []  # already handled, at its first failed task
         if failed_starts > self.max_retries:
             raise RayTaskFailed(f"Ray worker processes died {failed_starts} times before they could start")
-        jobs = sorted([job, *(j for j in self._pending.values() if j.actor is job.actor)], key=lambda j: j.seq)
-        for ref in [r for r, j in self._pending.items() if j.actor is job.actor]:
+        others = {r: j for r, j in self._pending.items() if j.actor is job.actor}
+        for ref in others:
             del self._pending[ref]
-        running = next((j for j in jobs if j.chunk is not None), None)
-        back = []
-        for j in jobs:
-            if j.chunk is None:
+        if others:
+            ray.wait(list(others), num_returns=len(others))
+        done, failed = [], [job]
+        for ref, j in others.items():
+            try:
+                results = self._get(ref, j)
+            except ray.exceptions.RayActorError:
+                failed.append(j)
                 continue
-            tries = j.tries + (j is running)
+            if j.chunk is not None:
+                done += results
+        failed = sorted((j for j in failed if j.chunk is not None), key=lambda j: j.seq)
+        back = []
+        for j in failed:
+            tries = j.tries + (j is failed[0])
             if tries > self.max_retries:
-                raise RayTaskFailed(f"a Ray worker process died {tries} times running the task of input "
-                                    f"{_short(j.chunk[0])}; the rows written so far are kept")
+                raise _died(tries, j)
             back.append((j.chunk, tries))
         retry[:0] = back
         self._actors.remove(job.actor)
         ray.kill(job.actor, no_restart=True)
         self._start_actor()
+        return done
 
     def _cancel(self) -> None:
         ray = _ray()
