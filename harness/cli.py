@@ -15,6 +15,7 @@ import sys
 
 from harness.arm.dataset import DatasetError
 from harness.contract import InputError
+from harness.parallel import BACKENDS
 from harness.ray_pool import RayTaskFailed, RayUnavailable
 from harness.results import ResumeMismatch
 from harness.sim.render import RenderError
@@ -296,12 +297,12 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="cmd", required=True)
 
     def backend_args(sp):
-        sp.add_argument("--backend", choices=("local", "ray"), default="local",
-                        help="local: a process pool here (default); ray: tasks on a Ray cluster, the same rows "
+        sp.add_argument("--backend", choices=BACKENDS, default="local",
+                        help="local: a process pool here (default); ray: worker processes on a Ray cluster, the same rows "
                              '(pip install -e ".[ray]")')
         sp.add_argument("--ray-address", default=None,
                         help="with --backend ray: the cluster to join (auto: the one `ray start` began here; "
-                             "default: start a local instance with --workers CPUs)")
+                             "default: RAY_ADDRESS if set, else a new local instance with --workers CPUs)")
         sp.add_argument("--ray-task-size", type=int, default=None,
                         help="with --backend ray: inputs per Ray task (default: the command's own chunking)")
 

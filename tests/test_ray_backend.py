@@ -74,27 +74,26 @@ def test_grasp_synth_and_grasp_eval_on_ray_give_the_local_results(tmp_path):
     assert a == b
 
 
-def _dies_once(args):
-    """Kills its own worker process the first time it sees input 2 (a marker file remembers)."""
-    x, marker = args
-    if x == 2:
-        try:
-            os.close(os.open(marker, os.O_CREAT | os.O_EXCL))
-            os.kill(os.getpid(), signal.SIGKILL)
-        except FileExistsError:
-            pass
-    return x * x
+def _logs_and_dies(args):
+    """Notes each try in a log file, and kills its worker process on the first ``deaths[x]``
+    tries of input x."""
+    x, log, deaths = args
+    with open(log, "a") as f:
+        f.write(f"{x}\n")
+    if open(log).read().split().count(str(x)) <= deaths.get(x, 0):
+        os.kill(os.getpid(), signal.SIGKILL)
+    return x
 
 
 @pytest.mark.parametrize("fresh_process", [False, True])
 def test_a_killed_worker_has_its_task_retried_with_no_row_lost_or_doubled(tmp_path, fresh_process):
     from harness.parallel import worker_pool
 
-    marker = str(tmp_path / "killed_once")
+    log = tmp_path / "tries.log"
     with worker_pool(2, maxtasksperchild=1 if fresh_process else None, backend=RAY) as pool:
-        out = sorted(pool.imap_unordered(_dies_once, [(x, marker) for x in range(6)]))
-    assert os.path.exists(marker)  # a worker did die
-    assert out == [x * x for x in range(6)]
+        out = sorted(pool.imap_unordered(_logs_and_dies, [(x, str(log), {2: 1}) for x in range(6)]))
+    assert log.read_text().split().count("2") == 2  # input 2's worker did die, and it was tried again
+    assert out == list(range(6))
 
 
 def test_more_workers_than_cpus_run_on_the_cpus_there_are():
@@ -102,16 +101,6 @@ def test_more_workers_than_cpus_run_on_the_cpus_there_are():
 
     with RayPool(3) as pool:  # the instance has 2 CPUs: the third actor is never placed
         assert sorted(pool.imap_unordered(abs, range(-8, 0))) == list(range(1, 9))
-
-
-def _always_dies_on_1(args):
-    """Notes each try in a log file, and kills its worker process on input 1."""
-    x, log = args
-    with open(log, "a") as f:
-        f.write(f"{x}\n")
-    if x == 1:
-        os.kill(os.getpid(), signal.SIGKILL)
-    return x
 
 
 @pytest.mark.parametrize("fresh_process", [False, True])
@@ -122,17 +111,8 @@ def test_a_task_whose_worker_dies_on_every_try_is_a_named_error(tmp_path, fresh_
     # one actor, so input 2 waits in its queue behind input 1 and dies with it, uncharged
     with RayPool(1 if not fresh_process else 2, fresh_process=fresh_process, max_retries=2) as pool, \
             pytest.raises(RayTaskFailed, match=r"died 3 times running the task of input \(1, "):
-        list(pool.imap_unordered(_always_dies_on_1, [(x, str(log)) for x in range(4)]))
+        list(pool.imap_unordered(_logs_and_dies, [(x, str(log), {1: 99}) for x in range(4)]))
     assert log.read_text().split().count("1") == 3  # max_retries + 1 tries of input 1, no more
-
-
-def _inputs_1_and_2_die_twice(args):
-    x, log = args
-    with open(log, "a") as f:
-        f.write(f"{x}\n")
-    if x in (1, 2) and open(log).read().split().count(str(x)) <= 2:
-        os.kill(os.getpid(), signal.SIGKILL)
-    return x
 
 
 def test_a_death_is_charged_to_the_running_task_not_to_those_queued_behind_it(tmp_path):
@@ -142,7 +122,7 @@ def test_a_death_is_charged_to_the_running_task_not_to_those_queued_behind_it(tm
     # One actor: input 2 waits behind input 1 through input 1's two deaths, then dies twice
     # itself. Charged to the running task only, each has 2 deaths, within max_retries=2.
     with RayPool(1, max_retries=2) as pool:
-        assert sorted(pool.imap_unordered(_inputs_1_and_2_die_twice, [(x, str(log)) for x in range(4)])) == [0, 1, 2, 3]
+        assert sorted(pool.imap_unordered(_logs_and_dies, [(x, str(log), {1: 2, 2: 2}) for x in range(4)])) == [0, 1, 2, 3]
     tries = log.read_text().split()
     assert tries.count("1") == 3 and tries.count("0") == tries.count("3") == 1
 
