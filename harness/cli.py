@@ -164,6 +164,23 @@ def cmd_grasp_gen(args) -> int:
     return 0
 
 
+def cmd_grasp_import(args) -> int:
+    from harness.formats.importer import import_grasps
+
+    report = import_grasps(args.format, args.sources, args.out, meshes=args.meshes,
+                           tolerance_rad=args.limit_tolerance, stage=args.stage, progress=not args.quiet)
+    print(json.dumps(report, indent=2))
+    return 0
+
+
+def cmd_grasp_export(args) -> int:
+    from harness.formats.exporter import export_grasps
+
+    report = export_grasps(args.format, args.grasps, args.out)
+    print(json.dumps(report, indent=2))
+    return 0
+
+
 def cmd_clutter_make(args) -> int:
     backend = _backend(args)
     from harness.arm.dataset import make_dataset
@@ -373,6 +390,34 @@ def build_parser() -> argparse.ArgumentParser:
                          "seeded with it picks the copied grasps of the whole list")
     gg.add_argument("--out", required=True, help="output grasp file (.npz)")
     gg.set_defaults(fn=cmd_grasp_gen)
+
+    gi = sub.add_parser("grasp-import", help="convert DexGraspNet, MultiDex, DexGraspBench or BODex grasps to a grasp file",
+                        description="Read the grasps of a dataset format into one grasp file that grasp-eval, export-scene "
+                        "and render take unchanged: the hand root and joints in this harness's convention, the objects "
+                        "as the dataset ships them (convex pieces are used as they are), joints within "
+                        "--limit-tolerance of a limit clamped onto it (clamped_rad records how far). README: Scoring an "
+                        "existing dataset.")
+    gi.add_argument("--format", required=True, choices=["dexgraspnet", "multidex", "multidex-ur", "dexgraspbench", "bodex"],
+                    help="the source format")
+    gi.add_argument("sources", nargs="+", metavar="SRC", help="source files, or directories of them")
+    gi.add_argument("--meshes", default=None, metavar="DIR", help="where the objects are (each format's default: README)")
+    gi.add_argument("--limit-tolerance", type=float, default=None, metavar="RAD",
+                    help="joints at most this far past a limit are clamped onto it, farther ones make the row invalid "
+                         "(default 0.3: README)")
+    gi.add_argument("--stage", default=None, choices=["grasp", "pregrasp", "squeeze"],
+                    help="dexgraspbench and bodex: which stored stage to import (default grasp)")
+    gi.add_argument("--out", required=True, help="output grasp file (.npz)")
+    gi.add_argument("--quiet", action="store_true", help="no progress bar")
+    gi.set_defaults(fn=cmd_grasp_import)
+
+    ge = sub.add_parser("grasp-export", help="write a grasp file as DexGraspNet or DexGraspBench files",
+                        description="Write the valid Shadow Hand rows of a grasp file, with their objects' convex pieces, "
+                        "in DexGraspNet's layout (dataset/<code>.npy, meshdata/<code>/coacd/decomposed.obj) or "
+                        "DexGraspBench's (graspdata/<code>/scaleXXX_pose000/<k>.npy, object/<code>/urdf/meshes).")
+    ge.add_argument("--format", required=True, choices=["dexgraspnet", "dexgraspbench"], help="the format to write")
+    ge.add_argument("grasps", help="a grasp file (.npz)")
+    ge.add_argument("--out", required=True, help="output directory")
+    ge.set_defaults(fn=cmd_grasp_export)
 
     c = sub.add_parser("clutter-make", help="Franka clutter dataset: scenes, IK problems, OMPL trajectories",
                        description="Make seeded tabletop scenes for the Franka Panda, start/goal problems solved by mink IK, and an OMPL expert path for each, with a train/test split. The same seed gives the same files; a killed run resumes.")

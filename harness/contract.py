@@ -7,6 +7,12 @@ Grasp file (``.npz``)
     ``object``  (N,) str: a built-in object name or a path to an OBJ/STL/PLY mesh.
     ``hand``    optional str: ``shadow`` (J = 24) or ``panda-gripper`` (J = 2).
     ``object_scale`` optional (N,) or scalar float: scale applied to mesh objects.
+    ``clamped_rad`` optional (N,) float: how far ``harness grasp-import`` moved the row's
+                joints onto their limits (the largest single move); carried into the rows.
+    ``import_error`` optional (N,) str: why a source row could not be converted ('' when it
+                was); such a row is ``invalid`` with this error.
+    ``source_file``, ``source_index``, ``source_format``, ``stage``: where an imported row came
+                from (``harness.formats``); grasp-eval ignores them.
 
 TensorDict keys (``harness.envs``; batch dims first; a policy reads these and writes ``action``)
     GraspEnv          reads  cloud (N, 6) float32 [points | normals], object_id, episode, hand,
@@ -52,6 +58,8 @@ class GraspFile:
     objects: list[str]
     scales: list[float]
     hand: str | None
+    clamped_rad: list[float] | None = None
+    import_errors: list[str] | None = None
 
 
 def load_grasp_file(path: str | Path) -> GraspFile:
@@ -81,9 +89,17 @@ def load_grasp_file(path: str | Path) -> GraspFile:
     except (ValueError, TypeError):
         raise InputError(f"grasp file {str(path)!r}: object_scale of shape {np.shape(scales)} "
                          f"does not fit {len(qpos)} rows") from None
+    optional = {}
+    for key, kind in (("clamped_rad", float), ("import_error", str)):
+        if key in arrays:
+            v = np.atleast_1d(arrays[key])
+            if v.shape != (len(qpos),):
+                raise InputError(f"grasp file {str(path)!r}: {key} has shape {v.shape}, expected ({len(qpos)},)")
+            optional[key] = [kind(x) for x in v]
     return GraspFile(
         qpos=[np.asarray(r, float) for r in qpos], objects=[str(o) for o in objects],
-        scales=[float(s) for s in scales], hand=hand,
+        scales=[float(s) for s in scales], hand=hand, clamped_rad=optional.get("clamped_rad"),
+        import_errors=optional.get("import_error"),
     )
 
 

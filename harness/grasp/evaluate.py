@@ -1,7 +1,13 @@
 """The grasp evaluator: validate rows, run them in parallel, write rows, resume.
 
+    read the grasp file -> validate each row (width, finite, rot6d, joint limits)
+    load each mesh file once, in the workers, with progress (``harness.sim.meshes``: a file's
+        own convex pieces, or CoACD once per file; scales multiply the parts afterwards)
+    push-test the rows in the workers, grouped by object -> append each row as it lands
+    rows in index order -> summary
+
 This is the only place where workers and files meet. Each worker keeps one compiled
-model per (hand, object), so nothing is compiled twice per row.
+model per (hand, object, scale), so nothing is compiled twice per row.
 """
 
 from __future__ import annotations
@@ -9,6 +15,7 @@ from __future__ import annotations
 import hashlib
 import os
 import sys
+from contextlib import ExitStack
 from pathlib import Path
 
 import mujoco
@@ -22,26 +29,17 @@ from harness.grasp.push_test import push_test
 from harness.parallel import LOCAL, Backend, worker_pool
 from harness.results import ResultStore, write_json
 from harness.sim.hands import get_hand
-from harness.sim.objects import is_mesh_ref, resolve_object
+from harness.sim.meshes import decompose, is_mesh_ref, mesh_sha256, mesh_signature
+from harness.sim.objects import resolve_object
 from harness.sim.scene import GraspScene, build_scene
 
 _SCENES: dict[tuple, tuple[GraspScene, mujoco.MjData]] = {}
 
 
-def _mesh_signature(obj_ref: str) -> tuple | None:
-    """Size and mtime of a mesh file, so a file changed on disk is loaded again."""
-    if not is_mesh_ref(obj_ref):
-        return None
-    try:
-        st = os.stat(obj_ref)
-    except OSError:
-        return None
-    return (st.st_size, st.st_mtime_ns)
-
-
 def scene_for(hand_name: str, obj_ref: str, scale: float = 1.0) -> tuple[GraspScene, mujoco.MjData]:
-    """The cached scene and data of this process for (hand, object)."""
-    key = (hand_name, obj_ref, scale, _mesh_signature(obj_ref))
+    """The cached scene and data of this process for (hand, object, scale); a mesh file
+    changed on disk (size or mtime) is loaded again."""
+    key = (hand_name, obj_ref, scale, mesh_signature(obj_ref) if is_mesh_ref(obj_ref) else None)
     if key not in _SCENES:
         scene = build_scene(get_hand(hand_name), resolve_object(obj_ref, scale))
         _SCENES[key] = (scene, mujoco.MjData(scene.model))
@@ -51,6 +49,17 @@ def scene_for(hand_name: str, obj_ref: str, scale: float = 1.0) -> tuple[GraspSc
 def evaluate_grasp(hand_name: str, obj_ref: str, scale: float, q: np.ndarray, protocol: PushProtocol) -> dict:
     scene, _ = scene_for(hand_name, obj_ref, scale)
     return push_test(scene, q, protocol)
+
+
+def _load_mesh(ref: str) -> tuple[str, str | None]:
+    """Decompose a mesh file (into the disk cache, for the workers that test its rows)."""
+    try:
+        decompose(ref)
+        return ref, None
+    except ValueError as e:
+        return ref, " ".join(str(e).split())
+    except Exception as e:  # noqa: BLE001 - CoACD or trimesh failing on a degenerate mesh
+        return ref, f"mesh {ref!r} cannot be decomposed: {type(e).__name__}: {e}"
 
 
 def _task(args) -> dict:
@@ -111,40 +120,30 @@ def evaluate_file(
     hand_name = hand or gf.hand or "shadow"
     spec = get_hand(hand_name)
     st = load_stats(stats, hand_name)
-    meshes = {o: _file_sha(Path(o)) for o in sorted(set(gf.objects))
-              if is_mesh_ref(o) and Path(o).is_file()}  # a mesh changed on disk is another run
+    meshes = {o: mesh_sha256(o) for o in sorted(set(gf.objects))
+              if is_mesh_ref(o) and os.path.exists(o)}  # a mesh changed on disk is another run
     meta = {"input_sha256": _file_sha(grasps), "hand": hand_name, "protocol": protocol.to_dict(),
             "stats": Path(st["path"]).name if st else None, "mesh_sha256": meshes,
             "stats_sha256": hashlib.sha256(np.concatenate([st["mean"], st["std"]]).tobytes()).hexdigest()
             if st else None}
     store = ResultStore(out, "grasps.jsonl", meta)
-    todo = []
     proto = protocol.to_dict()
-    mesh_ok: dict[tuple, str | None] = {}
+    pending: list[tuple[int, str | None]] = []  # (row, why it is invalid before any simulation)
     for i, (q, obj, scale) in enumerate(zip(gf.qpos, gf.objects, gf.scales)):
         if i in store:
             continue
-        err = validate_grasp(spec, q)
+        err = f"import: {gf.import_errors[i]}" if gf.import_errors and gf.import_errors[i] else None
+        err = err or validate_grasp(spec, q)
         if err is None and is_mesh_ref(obj) and not (np.isfinite(scale) and scale > 0):
             err = f"object_scale {scale!r} of mesh {obj!r} must be a finite number > 0"
-        if err is None:
-            key = (obj, scale)
-            if key not in mesh_ok:
-                try:
-                    resolve_object(obj, scale)  # loads built-ins; runs CoACD once per mesh here
-                    mesh_ok[key] = None
-                except ValueError as e:
-                    mesh_ok[key] = str(e)
-            err = mesh_ok[key]
-        if err is not None:
-            print(f"row {i}: {err}", file=sys.stderr)
-            store.append({"index": i, "object": obj, "status": "invalid", "error": err,
-                          "penetration_mm": None, "displacement_mm": {}, "joints": None})
-            continue
-        todo.append((i, hand_name, obj, scale, q.tolist(), proto))
-    todo.sort(key=lambda t: (t[2], t[0]))  # object locality: one compile per object per worker
-    bar = tqdm(total=len(gf.qpos), initial=len(gf.qpos) - len(todo), desc="grasp-eval",
-               disable=not progress, unit="grasp", file=sys.stderr)
+        if err is None and not is_mesh_ref(obj):
+            try:
+                resolve_object(obj)
+            except ValueError as e:
+                err = str(e)
+        pending.append((i, err))
+    to_load = sorted({gf.objects[i] for i, err in pending if err is None and is_mesh_ref(gf.objects[i])})
+    clamped = gf.clamped_rad
 
     def record(row: dict) -> None:
         i = row["index"]
@@ -152,21 +151,48 @@ def evaluate_file(
         row["object"] = gf.objects[i]
         row["joints"] = [round(float(x), 6) for x in q[9:]]
         row["sigma_level"] = round(sigma_level(q[9:], st["mean"], st["std"]), 6) if st else None
+        row["clamped_rad"] = round(clamped[i], 6) if clamped is not None else None
         if row["status"] == "invalid":
             print(f"row {i}: {row['error']}", file=sys.stderr)
         store.append(row)
-        bar.update(1)
 
-    try:
-        if backend.is_local and (workers <= 1 or len(todo) <= 1):
-            for t in todo:
-                record(_task(t))
-        else:
-            with worker_pool(workers, backend=backend) as pool:
-                for row in pool.imap_unordered(_task, todo, chunksize=1):
-                    record(row)
-    finally:
-        bar.close()
+    def reject(i: int, err: str) -> None:
+        print(f"row {i}: {err}", file=sys.stderr)
+        store.append({"index": i, "object": gf.objects[i], "status": "invalid", "error": err, "penetration_mm": None,
+                      "displacement_mm": {}, "joints": None,
+                      "clamped_rad": round(clamped[i], 6) if clamped is not None else None})
+
+    with ExitStack() as stack:
+        pool = None
+
+        def run(fn, inputs: list):
+            """``fn`` over ``inputs`` in the workers (here for one worker), results as they finish."""
+            nonlocal pool
+            if backend.is_local and (workers <= 1 or len(inputs) <= 1):
+                return map(fn, inputs)
+            if pool is None:
+                pool = stack.enter_context(worker_pool(workers, backend=backend))
+            return pool.imap_unordered(fn, inputs, chunksize=1)
+
+        mesh_err: dict[str, str | None] = {}
+        with tqdm(total=len(to_load), desc="meshes", disable=not progress or not to_load, unit="mesh",
+                  file=sys.stderr) as bar:
+            for ref, err in run(_load_mesh, to_load):
+                mesh_err[ref] = err
+                bar.update(1)
+        todo = []
+        for i, err in pending:
+            err = err or mesh_err.get(gf.objects[i])
+            if err is not None:
+                reject(i, err)
+            else:
+                todo.append((i, hand_name, gf.objects[i], gf.scales[i], gf.qpos[i].tolist(), proto))
+        todo.sort(key=lambda t: (t[2], t[3], t[0]))  # object locality: one compile per object per worker
+        with tqdm(total=len(gf.qpos), initial=len(gf.qpos) - len(todo), desc="grasp-eval",
+                  disable=not progress, unit="grasp", file=sys.stderr) as bar:
+            for row in run(_task, todo):
+                record(row)
+                bar.update(1)
     rows = store.finalize()
     summary = summarize(rows, has_stats=st is not None, max_penetration_mm=protocol.max_penetration_mm)
     summary.update(protocol=protocol.to_dict(), hand=hand_name, input=str(grasps),

@@ -26,6 +26,11 @@ contact_links_mean           mean over evaluated grasps of the hand links within
 coupling_rad_mean            mean over evaluated grasps of how far the tendon-coupled joints
                              (Shadow J0 with J1) break their coupling at the grasp pose; the
                              tendon resolves it during the test, as in the original test.
+contact_num_mean, contact_dist_mm_mean, contact_consis_mm_mean, q1_mean, tdg_mean, dfc_mean,
+fc_contacts_mean             means over evaluated grasps of DexGraspBench's analysis metrics
+                             (harness.grasp.analysis), each also over S (``..._mean_success``)
+n_clamped, clamped_rad_max   rows whose joints ``grasp-import`` moved onto their limits, and the
+                             largest such move (0 and None for files that were not imported)
 """
 
 from __future__ import annotations
@@ -35,6 +40,7 @@ import numpy as np
 from harness.results import mean_or_none
 
 SIGMA_LEVELS = (1, 2, 3)
+ANALYSIS_KEYS = ("contact_num", "contact_dist_mm", "contact_consis_mm", "fc_contacts", "q1", "tdg", "dfc")
 ENGINE_PENETRATION_MM = 3.0  # the data engine's own bar for the grasps it keeps
 
 
@@ -102,5 +108,9 @@ def summarize(rows: list[dict], has_stats: bool, max_penetration_mm: float) -> d
         "self_penetration_mm_mean": mean_or_none(r.get("self_penetration_mm") for r in evaluated),
         "contact_links_mean": mean_or_none(r.get("contact_links") for r in evaluated),
         "coupling_rad_mean": mean_or_none(r.get("coupling_rad") for r in evaluated),
+        **{f"{k}_mean": mean_or_none(r.get(k) for r in evaluated) for k in ANALYSIS_KEYS},
+        **{f"{k}_mean_success": mean_or_none(r.get(k) for r in succ) for k in ANALYSIS_KEYS},
+        "n_clamped": sum(1 for r in rows if (r.get("clamped_rad") or 0.0) > 0),
+        "clamped_rad_max": max((r["clamped_rad"] for r in rows if r.get("clamped_rad") is not None), default=None),
         "per_object": per_object,
     }

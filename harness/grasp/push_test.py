@@ -1,7 +1,8 @@
 """One grasp under one push protocol: the physics of the benchmark.
 
     model, data <- the scene under the protocol's physics (harness.grasp.physics)
-    set the grasp pose -> measure penetration, self-penetration and links in contact
+    set the grasp pose -> measure penetration, self-penetration, links in contact and
+                          DexGraspBench's contact and force-closure metrics (harness.grasp.analysis)
     closing <- the protocol's squeeze mode (harness.grasp.squeeze)
     reset to the closing's start -> [pre-grasp penetration check]
     track each closing target -> hold ``settle_s``
@@ -20,6 +21,7 @@ from typing import Callable
 import mujoco
 import numpy as np
 
+from harness.grasp.analysis import analysis_metrics
 from harness.grasp.physics import protocol_model
 from harness.grasp.protocol import PushProtocol
 from harness.grasp.squeeze import closing, start_targets
@@ -144,7 +146,8 @@ def push_test(scene: GraspScene, grasp: np.ndarray, protocol: PushProtocol, obse
     row: dict = {"penetration_mm": round(scene.penetration_mm(d), 4),
                  "self_penetration_mm": round(scene.self_penetration_mm(d), 4),
                  "contact_links": scene.contact_links(d),
-                 "coupling_rad": round(scene.coupling_rad(np.asarray(grasp[9:], float)), 4)}
+                 "coupling_rad": round(scene.coupling_rad(np.asarray(grasp[9:], float)), 4),
+                 **analysis_metrics(scene, grasp)}
     plan = closing(scene, d, grasp, p)
     ramp = p.hand_max_speed is not None
     scene.set_grasp(d, grasp, joints=plan.start, targets=start_targets(plan, p), model=m)

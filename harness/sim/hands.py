@@ -41,6 +41,15 @@ class HandSpec:
     flat_pose: tuple[float, ...]
     """The flat, fully open hand: DexGraspBench-style pre-grasps scale the joints toward it."""
     builder: Callable[[], mujoco.MjSpec]
+    fingers: tuple[tuple[str, ...], ...] = ()
+    """Each finger's bodies from its base to its tip, DexGraspBench's finger grouping; the last
+    body of each is its fingertip."""
+    contact_bodies: tuple[str, ...] = ()
+    """The palm and phalanx bodies that DexGraspBench's ``contact_num`` counts."""
+
+    @property
+    def tip_bodies(self) -> tuple[str, ...]:
+        return tuple(f[-1] for f in self.fingers)
 
     @property
     def n_joints(self) -> int:
@@ -93,6 +102,18 @@ def _shadow_pose(finger: dict[str, float], thumb: tuple[float, ...]) -> tuple[fl
     return tuple(q[j] for j in _SHADOW_JOINTS)
 
 
+def _shadow_fingers() -> tuple[tuple[str, ...], ...]:
+    links = {"ff": "knuckle proximal middle distal", "mf": "knuckle proximal middle distal",
+             "rf": "knuckle proximal middle distal", "lf": "metacarpal knuckle proximal middle distal",
+             "th": "base proximal hub middle distal"}
+    return tuple(tuple(f"robot0:{f}{link}" for link in v.split()) for f, v in links.items())
+
+
+_SHADOW_CONTACT_BODIES = ("robot0:palm",) + tuple(
+    f"robot0:{f}{link}" for f in ("ff", "mf", "rf", "lf", "th") for link in ("proximal", "middle", "distal")
+) + ("robot0:lfmetacarpal",)
+
+
 SHADOW = HandSpec(
     name="shadow",
     joint_names=tuple("robot0:" + j for j in _SHADOW_JOINTS),
@@ -106,6 +127,8 @@ SHADOW = HandSpec(
     closed_pose=_shadow_pose({"J2": 1.45, "J1": 1.45, "J0": 1.45}, (1.0, 1.15, 0.2, 0.45, -1.0)),
     flat_pose=(0.0,) * 24,
     builder=_build_shadow,
+    fingers=_shadow_fingers(),
+    contact_bodies=_SHADOW_CONTACT_BODIES,
 )
 
 
@@ -145,6 +168,8 @@ PANDA_GRIPPER = HandSpec(
     closed_pose=(0.0, 0.0),
     flat_pose=(0.04, 0.04),
     builder=_build_panda_gripper,
+    fingers=(("panda/panda0_leftfinger",), ("panda/panda0_rightfinger",)),
+    contact_bodies=("panda/gripper_flange", "panda/panda0_leftfinger", "panda/panda0_rightfinger"),
 )
 
 HANDS: dict[str, HandSpec] = {h.name: h for h in (SHADOW, PANDA_GRIPPER)}

@@ -3,13 +3,11 @@
 ``ObjectAsset`` is the one description the physics, the penetration metric and the
 point cloud all read. Primitive parts become native MuJoCo geoms; hulls become mesh
 geoms. The built-in set is generated from a fixed seed, so names and shapes are the
-same on every machine. User meshes are split into convex parts by CoACD and cached.
+same on every machine. Mesh files become convex parts in ``harness.sim.meshes``.
 """
 
 from __future__ import annotations
 
-import hashlib
-import os
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -17,9 +15,9 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from harness.sim.meshes import COACD_THRESHOLD, MESH_SUFFIXES, cache_dir, decompose, is_mesh_ref, is_pieces_dir  # noqa: F401
 from harness.sim.transforms import quat_to_matrix
 
-MESH_SUFFIXES = (".obj", ".stl", ".ply")
 DEFAULT_DENSITY = 500.0
 
 
@@ -345,8 +343,8 @@ def object_names(split: str) -> tuple[str, ...]:
 
 def expand_object_refs(spec: str) -> list[str]:
     """Objects named by a comma-separated ``spec`` of splits (train, test, all), built-in
-    names, mesh files (OBJ, STL, PLY) and directories (every mesh file in them, sorted),
-    mixed freely. Mesh paths come back absolute, so a grasp file that names them can be
+    names, mesh files (OBJ, STL, PLY), directories of convex pieces (one object each) and
+    other directories (every mesh file and pieces directory in them, sorted), mixed freely. Mesh paths come back absolute, so a grasp file that names them can be
     read from anywhere; duplicates are dropped, order is kept."""
     out: list[str] = []
     for item in (x.strip() for x in spec.split(",")):
@@ -357,10 +355,13 @@ def expand_object_refs(spec: str) -> list[str]:
             refs = list(builtin_split()[item])
         elif item in builtin_objects():
             refs = [item]
+        elif is_pieces_dir(path):
+            refs = [str(path.resolve())]  # one object, as its convex pieces
         elif path.is_dir():
             refs = sorted(str(p.resolve()) for p in path.iterdir() if p.is_file() and is_mesh_ref(p.name))
+            refs += sorted(str(p.resolve()) for p in path.iterdir() if is_pieces_dir(p))
             if not refs:
-                raise ValueError(f"directory {item!r} holds no .obj, .stl or .ply file")
+                raise ValueError(f"directory {item!r} holds no .obj, .stl or .ply file and no directory of convex pieces")
         elif is_mesh_ref(item):
             refs = [str(path.resolve())]
         else:
@@ -374,55 +375,21 @@ def expand_object_refs(spec: str) -> list[str]:
 
 # ---------------------------------------------------------------- user meshes
 
-def cache_dir() -> Path:
-    d = Path(os.environ.get("HARNESS_CACHE", Path.home() / ".cache" / "harness"))
-    d.mkdir(parents=True, exist_ok=True)
-    return d
-
-
-def is_mesh_ref(ref: str) -> bool:
-    return ref.lower().endswith(MESH_SUFFIXES)
-
-
-def load_mesh_object(path: str | Path, scale: float = 1.0, threshold: float = 0.05) -> ObjectAsset:
-    """Load a mesh file, scale it, and split it into convex parts with CoACD (cached)."""
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"mesh file {str(path)!r} does not exist")
-    data = path.read_bytes()
-    try:
-        mesh = trimesh.load(path, file_type=path.suffix[1:].lower(), force="mesh")
-        mesh.faces  # noqa: B018 - a face pointing past the vertices fails here
-    except Exception as e:  # noqa: BLE001 - trimesh raises many kinds for a broken file
-        raise ValueError(f"mesh file {str(path)!r} cannot be read: {type(e).__name__}: {e}") from None
-    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
-        raise ValueError(f"mesh file {str(path)!r} holds no triangles")
-    mesh.apply_scale(scale)
-    key = hashlib.sha256(data + f"|{scale!r}|{threshold!r}".encode()).hexdigest()[:24]
-    cached = cache_dir() / "coacd" / f"{key}.npz"
-    if cached.exists():
-        with np.load(cached) as z:
-            hulls = [z[k] for k in sorted(z.files, key=lambda k: int(k[1:]))]
-    else:
-        import coacd
-
-        coacd.set_log_level("error")
-        parts = coacd.run_coacd(coacd.Mesh(mesh.vertices, mesh.faces), threshold=threshold, seed=0)
-        hulls = [np.asarray(v, float) for v, _ in parts]
-        cached.parent.mkdir(parents=True, exist_ok=True)
-        tmp = cached.with_suffix(".tmp.npz")
-        np.savez(tmp, **{f"p{i}": h for i, h in enumerate(hulls)})
-        os.replace(tmp, cached)
-    return ObjectAsset(
-        name=str(path), parts=tuple(Part("mesh", vertices=h) for h in hulls), surface=mesh
-    )
+def load_mesh_object(path: str | Path, scale: float = 1.0, threshold: float = COACD_THRESHOLD) -> ObjectAsset:
+    """A mesh file or pieces directory as convex parts (``harness.sim.meshes``: the file's own
+    pieces, or CoACD's split of a single mesh, made once per file), scaled by ``scale``."""
+    dec = decompose(path, threshold)
+    surface = dec.surface.copy().apply_scale(scale) if dec.surface is not None else None
+    parts = tuple(Part("mesh", vertices=np.asarray(h, float) * scale) for h in dec.hulls)
+    return ObjectAsset(name=str(path), parts=parts, surface=surface)
 
 
 def resolve_object(ref: str, scale: float = 1.0) -> ObjectAsset:
-    """A built-in name, or the path to an OBJ, STL or PLY file."""
+    """A built-in name, the path to an OBJ, STL or PLY file, or a directory of convex pieces."""
     if is_mesh_ref(ref):
         return load_mesh_object(ref, scale)
     objs = builtin_objects()
     if ref not in objs:
-        raise ValueError(f"unknown object {ref!r}: not a built-in name and not an .obj/.stl/.ply path")
+        raise ValueError(f"unknown object {ref!r}: not a built-in name, an .obj/.stl/.ply path or a directory "
+                         "of convex pieces")
     return objs[ref]
