@@ -82,7 +82,8 @@ def cmd_grasp_eval(args) -> int:
                             backend=backend)
     keys = ("n_grasps", "n_invalid", "n_unstable", "success_rate", "success_rate_pen_ok", "success_rate_within_sigma",
             "share_within_sigma", "diversity_rad", "penetration_mm_mean", "penetration_mm_mean_success",
-            "self_penetration_mm_mean", "contact_links_mean")
+            "self_penetration_mm_mean", "contact_links_mean", "contact_num_mean", "q1_mean", "tdg_mean", "dfc_mean",
+            "qp_mean", "n_clamped", "clamped_rad_max")
     print(json.dumps({k: summary[k] for k in keys}, indent=2))
     print(f"wrote {args.out}/grasps.jsonl and {args.out}/summary.json", file=sys.stderr)
     return 0

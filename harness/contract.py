@@ -95,7 +95,10 @@ def load_grasp_file(path: str | Path) -> GraspFile:
             v = np.atleast_1d(arrays[key])
             if v.shape != (len(qpos),):
                 raise InputError(f"grasp file {str(path)!r}: {key} has shape {v.shape}, expected ({len(qpos)},)")
-            optional[key] = [kind(x) for x in v]
+            try:
+                optional[key] = [kind(x) for x in v]
+            except (ValueError, TypeError):
+                raise InputError(f"grasp file {str(path)!r}: {key} must hold {kind.__name__} values") from None
     return GraspFile(
         qpos=[np.asarray(r, float) for r in qpos], objects=[str(o) for o in objects],
         scales=[float(s) for s in scales], hand=hand, clamped_rad=optional.get("clamped_rad"),

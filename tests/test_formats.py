@@ -14,7 +14,6 @@ from scipy.spatial.transform import Rotation
 from harness.cli import main
 from harness.contract import joint_limits, load_grasp_file
 from harness.formats.conventions import scenediffuser_rot6d_to_matrix
-from harness.formats.exporter import export_grasps
 from harness.formats.importer import import_grasps
 from harness.grasp.evaluate import evaluate_file, scene_for
 from harness.grasp.protocol import get_protocol
@@ -151,8 +150,8 @@ def test_multidex_forearm_root_rh_signs_and_rot6d(tmp_path, fmt):
         t, R = random_pose()
         joints = random_joints(rh=True, wrist=True)
         q = rh_vector(joints, "FF MF RF LF TH")
-        if fmt == "multidex":  # columns of length 2, as in the data
-            r6 = 2 * np.concatenate([R.as_matrix()[:, 0], R.as_matrix()[:, 1]])
+        if fmt == "multidex":  # columns neither unit nor orthogonal, as in the data
+            r6 = _unorthonormal(R.as_matrix())
             meta.append((torch.tensor(np.concatenate([t, r6, [joints["rh_WRJ2"], joints["rh_WRJ1"]], q])),
                          "contactdb+cube", "shadowhand"))
             expected.append(source_tips(hand, t, R.as_quat(scalar_first=True), joints))
@@ -163,12 +162,24 @@ def test_multidex_forearm_root_rh_signs_and_rot6d(tmp_path, fmt):
             expected.append(source_tips(hand, t, [1, 0, 0, 0], joints) @ M)  # back to the object's frame: M^T p
     if fmt == "multidex":
         meta.append((torch.zeros(33), "contactdb+cube", "allegro"))
+    else:
+        meta.append((meta[0][0], torch.diag(torch.tensor([1.0, 1.0, -1.0], dtype=torch.float64)), "contactdb+cube"))
     torch.save({"info": {}, "metadata": meta}, tmp_path / "shadowhand.pt")
     report, gf = imported(fmt, tmp_path / "shadowhand.pt", tmp_path, meshes=tmp_path / "objects")
-    assert report["n_rows"] == 3 and report["n_unconverted"] == 0
-    assert report["skipped"] == ({"rows of robot allegro": 1} if fmt == "multidex" else {})
+    if fmt == "multidex":
+        assert report["n_rows"] == 3 and report["n_unconverted"] == 0 and report["skipped"] == {"rows of robot allegro": 1}
+    else:  # a reflection is no object rotation
+        assert report["n_rows"] == 4 and gf.import_errors[3].startswith("object_rot_mat is not a rotation")
     for g, tips in zip(gf.qpos, expected):
         assert np.abs(our_tips(g) - tips).max() < 1e-3
+
+
+def _unorthonormal(R: np.ndarray) -> np.ndarray:
+    """Columns a, b of lengths 2 and 1.5, 30 degrees from R's first two, placed symmetrically
+    about their bisector: SceneDiffuser's rule gives R back, Gram-Schmidt would keep a."""
+    bis, perp = (R[:, 0] + R[:, 1]) / np.sqrt(2), (R[:, 0] - R[:, 1]) / np.sqrt(2)
+    phi = np.radians(45 - 30)
+    return np.concatenate([2.0 * (bis * np.cos(phi) + perp * np.sin(phi)), 1.5 * (bis * np.cos(phi) - perp * np.sin(phi))])
 
 
 def test_multidex_rot6d_is_orthonormalised_symmetrically_not_by_gram_schmidt():
@@ -196,6 +207,10 @@ def test_dexgraspbench_wrist_root_object_pose_and_stages(tmp_path):
         pose = np.concatenate([t, R.as_quat(scalar_first=True)])
         rec = {"obj_pose": obj_pose, "obj_scale": 0.1, "obj_path": "assets/DGNObj/mug",
                **{f"{s}_qpos": np.concatenate([pose, rh_vector(j, "FF MF RF LF TH")]) for s, j in stages.items()}}
+        if k == 1:  # a file that names its joints, in another order
+            names = [f"rh_{f}J{n}" for f in "TH LF RF MF FF".split() for n in range(FINGER_ORDER[f], 0, -1)]
+            rec["joint_names"] = names
+            rec.update({f"{s}_qpos": np.concatenate([pose, [j[n] for n in names]]) for s, j in stages.items()})
         (tmp_path / "graspdata" / "mug" / "scale010_pose000").mkdir(parents=True, exist_ok=True)
         np.save(tmp_path / "graspdata" / "mug" / "scale010_pose000" / f"{k}.npy", rec, allow_pickle=True)
         world = source_tips(hand, t, pose[3:], stages["squeeze"])

@@ -28,7 +28,8 @@ numbers = hnp.arrays(
     elements=None,
 )
 strings = hnp.arrays(dtype=np.dtype("<U8"), shape=hnp.array_shapes(min_dims=0, max_dims=2, max_side=5))
-members = st.dictionaries(st.sampled_from(["qpos", "object", "hand", "object_scale", "extra"]),
+members = st.dictionaries(st.sampled_from(["qpos", "object", "hand", "object_scale", "clamped_rad", "import_error",
+                                          "extra"]),
                           st.one_of(numbers, strings), max_size=5)
 
 
@@ -192,3 +193,32 @@ def test_a_bad_mesh_scale_makes_its_row_invalid(tmp_path, scale):
     rows = [json.loads(x) for x in (tmp_path / "out" / "grasps.jsonl").read_text().splitlines()]
     assert rows[0]["status"] == "invalid" and "object_scale" in rows[0]["error"]
     assert rows[1]["status"] == "fail"  # the other row is scored
+
+
+_keys = st.sampled_from(["qpos", "scale", "WRJTx", "WRJRz", "robot0:FFJ3", "obj_pose", "obj_scale", "obj_path",
+                         "grasp_qpos", "robot_pose", "world_cfg", "mesh", "file_path", "pose", "joint_names",
+                         "metadata", "info"])
+_values = st.recursive(st.none() | st.booleans() | st.floats(allow_nan=True) | st.text(max_size=6)
+                       | hnp.arrays(np.float64, hnp.array_shapes(max_dims=4, max_side=4)),
+                       lambda inner: st.lists(inner, max_size=4) | st.dictionaries(_keys, inner, max_size=5),
+                       max_leaves=12)
+
+
+@FUZZ
+@given(fmt=st.sampled_from(["dexgraspnet", "multidex", "multidex-ur", "dexgraspbench", "bodex"]),
+       value=_values, raw=st.one_of(st.none(), st.binary(max_size=200)))
+def test_grasp_import_of_arbitrary_files_never_raises(tmp_path_factory, capsys, fmt, value, raw):
+    """Source files of any content: each bad file or row costs one line, never a traceback."""
+    d = tmp_path_factory.mktemp("src")
+    path = d / ("g.pt" if fmt.startswith("multidex") else "g.npy")
+    if raw is not None:
+        path.write_bytes(raw)
+    elif fmt.startswith("multidex"):
+        torch.save(value, path)
+    else:
+        np.save(path, np.asarray(value, dtype=object) if not isinstance(value, dict) else value, allow_pickle=True)
+    code = main(["grasp-import", "--format", fmt, str(path), "--meshes", str(d), "--out", str(d / "out.npz"), "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code in (0, 2) and all(line.startswith(("grasp-import:", "harness grasp-import: error:")) for line in err)
+    if code == 0:
+        assert load_grasp_file(d / "out.npz").hand == "shadow"

@@ -97,3 +97,55 @@ def test_data_engine_on_a_directory_of_user_meshes(tmp_path, capsys):
     assert s["n_grasps"] == report["n_grasps"] > 0 and s["success_rate"] == 1.0  # the engine's verdicts again
     assert main(args) == 0  # a rerun resumes: nothing is redone
     assert json.loads(capsys.readouterr().out)["objects_this_run"] == 0
+
+
+def test_shipped_pieces_are_kept_and_a_mesh_is_decomposed_once(tmp_path, monkeypatch):
+    """An OBJ of convex pieces (one ``o`` each, DexGraspNet's layout) keeps them; only its
+    non-convex piece goes through CoACD; a scale multiplies the parts of the one decomposition."""
+    import coacd
+
+    from harness.formats.dexgraspnet import write_object
+    from harness.sim.meshes import decompose
+    from harness.sim.objects import expand_object_refs, is_mesh_ref, resolve_object
+
+    calls = []
+    real = coacd.run_coacd
+    monkeypatch.setattr(coacd, "run_coacd", lambda *a, **k: calls.append(1) or real(*a, **k))
+    ring = trimesh.creation.annulus(r_min=0.3, r_max=0.6, height=0.3, sections=16).apply_translation([2, 0, 0])
+    pieces = [trimesh.creation.box(extents=[1, 1, 1]), trimesh.creation.icosphere(radius=0.5).apply_translation([0, 1, 0]),
+              ring]
+    path = write_object(pieces, tmp_path / "obj")
+    dec = decompose(path)
+    assert (dec.n_pieces, dec.n_split, len(calls)) == (3, 1, 1) and len(dec.hulls) > 3
+    assert np.allclose(dec.hulls[0], pieces[0].vertices)  # a convex piece as the file gives it
+    half, full = resolve_object(str(path), 0.05), resolve_object(str(path), 0.1)
+    assert len(calls) == 1 and all(np.allclose(2 * a.vertices, b.vertices) for a, b in zip(half.parts, full.parts))
+    stl = tmp_path / "ring.stl"
+    ring.export(stl)
+    a, b = resolve_object(str(stl), 0.01), resolve_object(str(stl), 0.03)
+    assert len(calls) == 2 and all(np.allclose(3 * x.vertices, y.vertices) for x, y in zip(a.parts, b.parts))
+    folder = tmp_path / "dgb" / "mug" / "urdf" / "meshes"
+    folder.mkdir(parents=True)
+    for k, m in enumerate(pieces[:2]):
+        m.export(folder / f"convex_piece_{k:03d}.obj")
+    assert is_mesh_ref(str(folder)) and not is_mesh_ref("box_00")
+    assert len(resolve_object(str(folder), 0.1).parts) == 2 and len(calls) == 2
+    assert expand_object_refs(str(folder.parent)) == [str(folder.resolve())]  # urdf/ holds one pieces folder
+
+
+def test_an_obj_of_open_groups_is_one_surface(tmp_path):
+    """Groups that are patches of one surface (not closed) are not pieces: the file goes to CoACD
+    whole, so a ring split into two open halves keeps its hole."""
+    from harness.sim.meshes import decompose
+
+    ring = trimesh.creation.annulus(r_min=0.015, r_max=0.035, height=0.03, sections=16)
+    top = ring.vertices[ring.faces].mean(axis=1)[:, 2] > 0
+    lines = [f"v {x!r} {y!r} {z!r}" for x, y, z in ring.vertices.tolist()]
+    for name, faces in (("top", ring.faces[top]), ("bottom", ring.faces[~top])):
+        lines += [f"g {name}"] + [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in faces]
+    path = tmp_path / "ring.obj"
+    path.write_text("\n".join(lines) + "\n")
+    dec = decompose(path)
+    assert dec.n_pieces == 1 and dec.surface is not None and len(dec.hulls) >= 3
+    obj = load_mesh_object(path)
+    assert obj.depth(np.array([[0.0, 0.0, 0.0]]))[0] < 0  # the hole is empty

@@ -13,15 +13,27 @@ The conventions of each format are in ``conventions.py`` and in each reader's do
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
+from pathlib import Path
+from typing import Iterator, Protocol
 
 from harness.formats import bodex, dexgraspbench, dexgraspnet, multidex
+from harness.formats.source import SourceRow
+
+
+class Reader(Protocol):
+    def __call__(self, path: Path, meshes: Path | None, stage: str,
+                 skipped: dict[str, int] | None = None) -> Iterator[SourceRow]:
+        """The rows of one source file (``FormatError`` if it cannot be read at all); rows of
+        other hands are counted in ``skipped`` by reason."""
 
 
 @dataclass(frozen=True)
 class Format:
+    """A dataset format: its reader, the files of a source directory it reads, the stages it
+    stores, and what ``--meshes`` means for it."""
+
     name: str
-    read: Callable  # (path, meshes, stage, skipped) -> Iterator[SourceRow]
+    read: Reader
     pattern: str  # the files of a source directory it reads
     stages: tuple[str, ...]  # the first is the default
     meshes_hint: str  # what --meshes is for this format

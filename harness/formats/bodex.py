@@ -23,7 +23,7 @@ from typing import Iterator
 import numpy as np
 
 from harness.formats import conventions as cv
-from harness.formats.source import FormatError, SourceRow, as_array, failed, load_npy
+from harness.formats.source import FormatError, SourceRow, as_array, failed, joint_names, load_npy
 from harness.sim.meshes import is_pieces_dir
 from harness.sim.transforms import inv_T
 
@@ -37,13 +37,15 @@ def _object(rec: dict, meshes: Path | None) -> tuple[str, float, np.ndarray]:
     """The object's mesh (its pieces where they exist), scale and pose (7,)."""
     if "world_cfg" in rec:
         cfg = rec["world_cfg"]
-        cfg = cfg[0] if isinstance(cfg, (list, tuple, np.ndarray)) else cfg
+        cfg = cfg[0] if isinstance(cfg, (list, tuple, np.ndarray)) and len(cfg) else cfg
+        if not isinstance(cfg, dict) or not isinstance(cfg.get("mesh"), dict) or not cfg["mesh"]:
+            raise ValueError("world_cfg names no mesh")
         entry = next(iter(cfg["mesh"].values()))
         file_path, scale, pose = entry["file_path"], entry["scale"], entry.get("pose", [0, 0, 0, 1, 0, 0, 0])
     else:
         file_path, scale, pose = rec["obj_path"], rec["obj_scale"], rec.get("obj_pose", [0, 0, 0, 1, 0, 0, 0])
-    s = np.asarray(scale, float).reshape(-1)
-    if not np.allclose(s, s[0]):
+    s = as_array(scale, None, "object scale").reshape(-1)
+    if len(s) == 0 or not np.allclose(s, s[0]):
         raise ValueError(f"object scale {s.tolist()} is not uniform")
     mesh = Path(str(file_path))
     folder = mesh.parent.parent
@@ -56,19 +58,21 @@ def _object(rec: dict, meshes: Path | None) -> tuple[str, float, np.ndarray]:
 
 
 def read(path: Path, meshes: Path | None, stage: str, skipped: dict[str, int] | None = None) -> Iterator[SourceRow]:
+    """One row per seed of a BODex file, at ``stage``, in its object's frame."""
     rec = load_npy(path)
     if not isinstance(rec, dict) or "robot_pose" not in rec:
         raise FormatError(f"{str(path)!r} is not a BODex grasp file (no 'robot_pose')")
     try:
         obj, scale, pose = _object(rec, meshes)
-        names = tuple(str(n) for n in rec.get("joint_names", JOINTS))
+        names = joint_names(rec.get("joint_names"), JOINTS)
         poses = as_array(rec["robot_pose"], None, "robot_pose")
-        poses = poses.reshape(-1, poses.shape[-2], poses.shape[-1])  # (B, stages, 7 + J)
-        if poses.shape[1:] != (3, 7 + len(names)):
-            raise ValueError(f"robot_pose has shape {as_array(rec['robot_pose']).shape}, expected (1, B, 3, {7 + len(names)})")
-    except (KeyError, TypeError, ValueError, IndexError, StopIteration) as e:
-        raise FormatError(f"{str(path)!r}: {type(e).__name__}: {e}") from None
-    T_obj_world = inv_T(cv.pose_T(pose[:3], cv.quat_wxyz_to_matrix(pose[3:])))
+        if poses.ndim < 3 or poses.shape[-2:] != (3, 7 + len(names)):
+            raise ValueError(f"robot_pose has shape {poses.shape}, expected (1, B, 3, {7 + len(names)})")
+        poses = poses.reshape(-1, 3, 7 + len(names))  # (B, stages, 7 + J)
+        T_obj_world = inv_T(cv.pose_T(pose[:3], cv.quat_wxyz_to_matrix(pose[3:])))
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as e:
+        msg = f"missing key {e}" if isinstance(e, KeyError) else f"{type(e).__name__}: {e}"
+        raise FormatError(f"{str(path)!r}: {msg}") from None
     for i, p in enumerate(poses[:, STAGE_INDEX[stage]]):
         try:
             T_palm = T_obj_world @ cv.pose_T(p[:3], cv.quat_wxyz_to_matrix(p[3:7]))

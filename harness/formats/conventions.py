@@ -111,6 +111,7 @@ def quat_wxyz_to_matrix(q: np.ndarray) -> np.ndarray:
 
 
 def matrix_to_quat_wxyz(R: np.ndarray) -> np.ndarray:
+    """The unit quaternion w x y z of a rotation matrix (MuJoCo's order)."""
     return matrix_to_quat(R)
 
 
@@ -126,6 +127,8 @@ def scenediffuser_rot6d_to_matrix(r6: np.ndarray) -> np.ndarray:
     x^ = n(a), y^ = n(b); m = n(x^ + y^), o = n(x^ - y^); x = n(m + o), y = n(m - o), z = x cross y;
     R = [x y z]. Unlike Gram-Schmidt it moves both columns, by half their angle error each."""
     xh, yh = _unit(np.asarray(r6[:3], float)), _unit(np.asarray(r6[3:6], float))
+    if np.linalg.norm(np.cross(xh, yh)) < 1e-9:
+        raise ValueError("rot6d columns are parallel")
     m, o = _unit(xh + yh), _unit(xh - yh)
     x, y = _unit(m + o), _unit(m - o)
     return np.stack([x, y, _unit(np.cross(x, y))], axis=1)
@@ -162,11 +165,8 @@ def root_from_palm(T_palm: np.ndarray) -> np.ndarray:
 
 
 def root_from_forearm(T_forearm: np.ndarray) -> np.ndarray:
+    """The root pose of a forearm-rooted source (sr_grasp_description's ``shadowhand.urdf``)."""
     return T_forearm @ make_T(np.eye(3), np.asarray(FOREARM_TO_WRIST_M))
-
-
-def forearm_from_root(T_root: np.ndarray) -> np.ndarray:
-    return T_root @ inv_T(make_T(np.eye(3), np.asarray(FOREARM_TO_WRIST_M)))
 
 
 def fold_wrist(T_root: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -191,5 +191,6 @@ def grasp_pose(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return make_T(rot6d_to_matrix(g[3:9]), g[:3]), g[9:].copy()
 
 
-def pose_T(position: np.ndarray, R: np.ndarray) -> np.ndarray:
-    return make_T(np.asarray(R, float), np.asarray(position, float))
+def pose_T(position_m: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """The 4 x 4 transform of a position (m) and a rotation matrix."""
+    return make_T(np.asarray(R, float), np.asarray(position_m, float))

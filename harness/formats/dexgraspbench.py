@@ -11,7 +11,8 @@ Layout: one ``.npy`` per grasp holding a dict, e.g. ``graspdata/<code>/scale006_
 
 The root is Menagerie's ``rh_wrist`` frame (the palm at (0, 0, 0.034) in it), this harness's root
 up to the ``rh_`` joint signs; the hand has no wrist joints. A relative ``obj_path`` is relative
-to DexGraspBench's folder; with ``--meshes DIR`` it is ``DIR/<its last name>``.
+to DexGraspBench's folder, so without ``--meshes`` it is read relative to the current directory
+(run the import from that folder); with ``--meshes DIR`` it is ``DIR/<its last name>``.
 
 Stage: ``grasp`` by default, the pose this harness's presets build their own pre-grasp and
 squeeze from; ``--stage pregrasp`` or ``squeeze`` imports those instead. Writing gives the
@@ -29,7 +30,7 @@ import numpy as np
 import trimesh
 
 from harness.formats import conventions as cv
-from harness.formats.source import SourceRow, as_array, failed, load_npy
+from harness.formats.source import SourceRow, as_array, failed, joint_names, load_npy
 from harness.sim.transforms import inv_T
 
 PATTERN = "**/*.npy"
@@ -44,14 +45,18 @@ def object_dir(obj_path: str, meshes: Path | None) -> Path:
 
 
 def read(path: Path, meshes: Path | None, stage: str, skipped: dict[str, int] | None = None) -> Iterator[SourceRow]:
+    """The one grasp of a DexGraspBench file, at ``stage``, in its object's frame."""
     rec = load_npy(path)
     obj = ""
     try:
         if not isinstance(rec, dict):
             raise ValueError(f"holds a {type(rec).__name__}, not DexGraspBench's dict")
         obj = str(object_dir(str(rec["obj_path"]), meshes) / PIECES)
-        scale = float(np.asarray(rec["obj_scale"], float).reshape(-1)[0])
-        names = tuple(str(n) for n in rec.get("joint_names", JOINTS))
+        s = as_array(rec["obj_scale"], None, "obj_scale").reshape(-1)
+        if len(s) == 0 or not np.allclose(s, s[0]):
+            raise ValueError(f"obj_scale {s.tolist()} is not one uniform scale")
+        scale = float(s[0])
+        names = joint_names(rec.get("joint_names"), JOINTS)
         hand = as_array(rec[f"{stage}_qpos"], (7 + len(names),), f"{stage}_qpos")
         pose = as_array(rec["obj_pose"], (7,), "obj_pose")
         T_world_obj = cv.pose_T(pose[:3], cv.quat_wxyz_to_matrix(pose[3:]))

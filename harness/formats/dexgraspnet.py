@@ -36,10 +36,11 @@ def mesh_root(src: Path, meshes: Path | None) -> Path:
 
 
 def read(path: Path, meshes: Path | None, stage: str, skipped: dict[str, int] | None = None) -> Iterator[SourceRow]:
+    """The rows of one ``dataset/<code>.npy``; the object is ``<meshes>/<code>/coacd/decomposed.obj``."""
     records = load_npy(path)
     if isinstance(records, dict):
         records = [records]
-    if not isinstance(records, (list, np.ndarray)):
+    if not (isinstance(records, list) or (isinstance(records, np.ndarray) and records.ndim == 1)):
         raise FormatError(f"{str(path)!r} holds a {type(records).__name__}, not DexGraspNet's array of dicts")
     obj = str(mesh_root(path, meshes) / path.stem / MESH)
     for i, rec in enumerate(records):

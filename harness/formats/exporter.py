@@ -52,6 +52,9 @@ def export_grasps(fmt_name: str, grasps: str | Path, out: str | Path) -> dict:
     writable = [n for n, f in FORMATS.items() if f.writable]
     if fmt_name not in writable:
         raise InputError(f"grasp-export writes {' and '.join(writable)}, not {fmt_name!r}")
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {str(out)!r} is a file; give the directory to write")
     gf = load_grasp_file(grasps)
     if (gf.hand or "shadow") != "shadow":
         raise InputError(f"grasp-export writes Shadow Hand grasps; {str(grasps)!r} holds {gf.hand!r} grasps")
@@ -73,7 +76,6 @@ def export_grasps(fmt_name: str, grasps: str | Path, out: str | Path) -> dict:
             print(f"grasp-export: row {i}: not exported: {err}", file=sys.stderr)
             continue
         groups[codes[obj]][1].append((q, scale if is_mesh_ref(obj) else 1.0))
-    out = Path(out)
     if fmt_name == "dexgraspnet":
         files = dexgraspnet.write(groups, out)
     else:

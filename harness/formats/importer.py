@@ -73,6 +73,9 @@ def import_grasps(fmt_name: str, sources: list[str], out: str | Path, meshes: st
     stage = stage or fmt.stages[0]
     tolerance_rad = DEFAULT_TOLERANCE_RAD if tolerance_rad is None else tolerance_rad
     mesh_dir = _check(fmt, stage, meshes, tolerance_rad)
+    out = Path(out)
+    if out.is_dir():
+        raise InputError(f"--out {str(out)!r} is a directory; give the grasp file to write (.npz)")
     files = source_files(fmt, sources)
     limits = joint_limits("shadow")
     rows: list[SourceRow] = []
@@ -84,6 +87,10 @@ def import_grasps(fmt_name: str, sources: list[str], out: str | Path, meshes: st
         except FormatError as e:
             skipped_files[str(f)] = " ".join(str(e).split())
             print(f"grasp-import: skipping {f}: {skipped_files[str(f)]}", file=sys.stderr)
+    if files and len(skipped_files) == len(files):
+        raise InputError(f"none of the {len(files)} source files could be read as {fmt.name} (each is named above)")
+    if not rows:
+        print(f"grasp-import: the {len(files)} source files hold no Shadow Hand grasps", file=sys.stderr)
     for r in rows:
         if r.error is not None:
             print(f"grasp-import: {r.file} row {r.index}: {r.error}", file=sys.stderr)
@@ -112,7 +119,6 @@ def import_grasps(fmt_name: str, sources: list[str], out: str | Path, meshes: st
             print(f"grasp-import: {r.file} row {r.index}: {problem}; kept unclamped, so grasp-eval reports it invalid",
                   file=sys.stderr)
         qpos[k] = cv.grasp_vector(r.T_root, q)
-    out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.stem + ".tmp.npz")
     np.savez(tmp, qpos=qpos, object=np.asarray([str(Path(r.object).resolve()) if r.object else "" for r in rows], str),

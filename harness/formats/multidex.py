@@ -45,7 +45,8 @@ def _metadata(path: Path) -> list:
     data = load_torch(path)
     meta = data.get("metadata") if isinstance(data, dict) else None
     if not isinstance(meta, (list, tuple)):
-        raise FormatError(f"{str(path)!r} has no 'metadata' list (keys: {sorted(data) if isinstance(data, dict) else type(data).__name__})")
+        held = f"keys {[str(k) for k in list(data)[:8]]}" if isinstance(data, dict) else f"a {type(data).__name__}"
+        raise FormatError(f"{str(path)!r} has no 'metadata' list (it holds {held})")
     return list(meta)
 
 
@@ -55,8 +56,10 @@ def _row(path: Path, i: int, qpos, obj: str, M: np.ndarray | None) -> SourceRow:
         R = cv.scenediffuser_rot6d_to_matrix(q[3:9])
         t = q[:3]
     else:  # the hand's rotation is the identity in the frame of the object rotated by M
+        if np.abs(M.T @ M - np.eye(3)).max() > 1e-3 or np.linalg.det(M) < 0:
+            raise ValueError(f"object_rot_mat is not a rotation (det {np.linalg.det(M):.3g})")
         U, _, Vt = np.linalg.svd(M)
-        Mt = (U @ Vt).T
+        Mt = (U @ Vt).T  # float32 storage: the nearest rotation
         R, t = Mt, Mt @ q[:3]
     T_root = cv.root_from_forearm(cv.pose_T(t, R))
     return SourceRow(str(path), i, obj, 1.0, T_root, cv.joints_from_rh(JOINTS, q[9:]))
@@ -68,8 +71,8 @@ def read(path: Path, meshes: Path | None, stage: str, skipped: dict[str, int] | 
     for i, entry in enumerate(_metadata(path)):
         obj = ""
         try:
-            if len(entry) != 3:
-                raise ValueError(f"metadata entry has {len(entry)} items, expected 3")
+            if not isinstance(entry, (list, tuple)) or len(entry) != 3:
+                raise ValueError("metadata entry is not a tuple of 3 items")
             if rotated:
                 qpos, M, name = entry
                 M = as_array(M, (3, 3), "object_rot_mat")
@@ -87,4 +90,5 @@ def read(path: Path, meshes: Path | None, stage: str, skipped: dict[str, int] | 
 
 
 def read_ur(path: Path, meshes: Path | None, stage: str, skipped: dict[str, int] | None = None) -> Iterator[SourceRow]:
+    """SceneDiffuser's rotated file (see the module)."""
     return read(path, meshes, stage, skipped, rotated=True)

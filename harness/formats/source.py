@@ -35,9 +35,12 @@ class SourceRow:
 
 
 def failed(file: Path, index: int, err: Exception | str, obj: str = "", scale: float = float("nan")) -> SourceRow:
-    msg = err if isinstance(err, str) else f"{type(err).__name__}: {err}"
-    if isinstance(err, KeyError):
+    if isinstance(err, str) or type(err) is ValueError:  # this package's own messages
+        msg = str(err)
+    elif isinstance(err, KeyError):
         msg = f"missing key {err}"
+    else:
+        msg = f"{type(err).__name__}: {err}"
     return SourceRow(str(file), index, obj, scale, None, None, " ".join(str(msg).split()))
 
 
@@ -68,8 +71,8 @@ def load_npy(path: Path):
                 f.seek(0)
                 return np.load(f, allow_pickle=False)
             value = _Unpickler(f).load()
-    except (OSError, ValueError, EOFError, pickle.UnpicklingError, AttributeError, ImportError) as e:
-        raise FormatError(f"cannot read {str(path)!r}: {type(e).__name__}: {e}") from None
+    except Exception as e:  # noqa: BLE001 - a corrupt pickle raises anything, MemoryError included
+        raise FormatError(f"cannot read {str(path)!r}: {type(e).__name__}: {' '.join(str(e).split())[:200]}") from None
     if isinstance(value, np.ndarray) and value.shape == () and value.dtype == object:
         return value.item()
     return value
@@ -97,7 +100,19 @@ def as_array(x, shape: tuple | None = None, what: str = "value") -> np.ndarray:
     """``x`` (a list, array or torch tensor) as a float64 array of ``shape`` (-1 for any)."""
     if hasattr(x, "detach"):
         x = x.detach().cpu().numpy()
-    a = np.asarray(x, dtype=float)
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} is not an array of numbers") from None
     if shape is not None and (a.ndim != len(shape) or any(s not in (-1, t) for s, t in zip(shape, a.shape))):
         raise ValueError(f"{what} has shape {a.shape}, expected {tuple('N' if s == -1 else s for s in shape)}")
     return a
+
+
+def joint_names(value, default: tuple[str, ...]) -> tuple[str, ...]:
+    """A file's ``joint_names`` (a list of strings), or ``default`` where it has none."""
+    if value is None:
+        return default
+    if isinstance(value, str) or not all(isinstance(n, (str, np.str_)) for n in value):
+        raise ValueError("joint_names is not a list of joint names")
+    return tuple(str(n) for n in value)

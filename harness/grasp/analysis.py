@@ -13,8 +13,9 @@
     fc_contacts        the fingertip contacts the force-closure metrics use: contacts of the
                        fingertip bodies with |dist| <= 5 mm, one per tip (its points averaged,
                        its normals averaged and renormalised)
-    q1, tdg, dfc       ``harness.grasp.force_closure`` on those, with mu = 0.3 (half of
-                       DexGraspBench's simulated 0.6, as it does)
+    q1, tdg, dfc, qp, qp_dfc
+                       ``harness.grasp.force_closure`` on those, with mu = 0.3 and torsional
+                       friction 0.01 (half of DexGraspBench's simulated 0.6 and 0.02, as it does)
 
 DexGraspBench reports distances in metres and ``q1_metric`` = 2 - q1; this harness writes
 millimetres and q1 itself (larger is better).
@@ -34,6 +35,7 @@ MARGIN_M = 0.01
 CONTACT_NUM_M = 0.002
 FC_CONTACT_M = 0.005
 FC_MU = 0.3
+FC_MU_TORSION = 0.01
 
 
 def _model(scene: GraspScene) -> tuple[mujoco.MjModel, mujoco.MjData]:
@@ -97,4 +99,6 @@ def analysis_metrics(scene: GraspScene, grasp: np.ndarray) -> dict:
         "q1": round(fc.q1(P, N, FC_MU), 6),
         "tdg": round(fc.tdg(P, N, FC_MU), 6),
         "dfc": round(fc.dfc(P, N), 6),
+        "qp": round(fc.qp(P, N, FC_MU, FC_MU_TORSION), 6),
+        "qp_dfc": round(fc.qp_dfc(P, N, FC_MU, FC_MU_TORSION), 6),
     }

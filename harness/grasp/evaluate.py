@@ -75,6 +75,7 @@ def _task(args) -> dict:
 
 
 DEFAULT_STATS = Path(__file__).resolve().parent.parent / "data"
+ROWS_VERSION = 2  # 2: rows carry DexGraspBench's analysis metrics and clamped_rad; meshes split once per file
 
 
 def load_stats(path: str | Path | None, hand_name: str) -> dict | None:
@@ -120,9 +121,10 @@ def evaluate_file(
     hand_name = hand or gf.hand or "shadow"
     spec = get_hand(hand_name)
     st = load_stats(stats, hand_name)
-    meshes = {o: mesh_sha256(o) for o in sorted(set(gf.objects))
-              if is_mesh_ref(o) and os.path.exists(o)}  # a mesh changed on disk is another run
-    meta = {"input_sha256": _file_sha(grasps), "hand": hand_name, "protocol": protocol.to_dict(),
+    is_mesh = {o: is_mesh_ref(o) for o in set(gf.objects)}
+    meshes = {o: mesh_sha256(o) for o in sorted(is_mesh) if is_mesh[o] and os.path.exists(o)}  # an edit: another run
+    meta = {"rows_version": ROWS_VERSION, "input_sha256": _file_sha(grasps), "hand": hand_name,
+            "protocol": protocol.to_dict(),
             "stats": Path(st["path"]).name if st else None, "mesh_sha256": meshes,
             "stats_sha256": hashlib.sha256(np.concatenate([st["mean"], st["std"]]).tobytes()).hexdigest()
             if st else None}
@@ -134,15 +136,15 @@ def evaluate_file(
             continue
         err = f"import: {gf.import_errors[i]}" if gf.import_errors and gf.import_errors[i] else None
         err = err or validate_grasp(spec, q)
-        if err is None and is_mesh_ref(obj) and not (np.isfinite(scale) and scale > 0):
+        if err is None and is_mesh[obj] and not (np.isfinite(scale) and scale > 0):
             err = f"object_scale {scale!r} of mesh {obj!r} must be a finite number > 0"
-        if err is None and not is_mesh_ref(obj):
+        if err is None and not is_mesh[obj]:
             try:
                 resolve_object(obj)
             except ValueError as e:
                 err = str(e)
         pending.append((i, err))
-    to_load = sorted({gf.objects[i] for i, err in pending if err is None and is_mesh_ref(gf.objects[i])})
+    to_load = sorted({gf.objects[i] for i, err in pending if err is None and is_mesh[gf.objects[i]]})
     clamped = gf.clamped_rad
 
     def record(row: dict) -> None:

@@ -21,8 +21,17 @@ into the object, and the friction coefficient mu (DexGraspBench: half the simula
           W = sum_i G_i f_i: how far the best wrench the contacts offer turns from the asked
           one; in [0, 2], lower is better.
 
+    qp_dfc, qp   the best wrench the contacts can exert, as a QP: each contact has 6 weights
+          x >= 0 with sum <= 1 and all of them sum to >= 1; a contact's weights give, in its frame,
+          the normal force sum(x), friction mu (x0 - x1) along t1 and mu (x2 - x3) along t2, and
+          torsion mu_t (x4 - x5) about n; with raw positions r_i = p_i - p_mean, the wrench is
+          A x. The error is min |A x + g|: qp_dfc with g = 0 (can the contacts balance?), qp the
+          mean over the six g = 0.1 (+-e_x, +-e_y, +-e_z) (can they resist a small push?). Solved
+          by DAQP (a dense active-set QP solver, mink's); an error of 1 where it finds no solution,
+          as DexGraspBench does.
+
 With no contact every metric is ``NO_CONTACT`` (2.0), DexGraspBench's value for it: for q1 that
-is 2 - 0, the worst; for tdg and dfc an out-of-range mark.
+is 2 - 0, the worst; for the others an out-of-range mark.
 """
 
 from __future__ import annotations
@@ -122,3 +131,48 @@ def tdg(points: np.ndarray, normals: np.ndarray, mu: float, directions: np.ndarr
     W = np.einsum("kij,ukj->ui", G, _cone_point(v, mu))  # (U, 6)
     cos = np.einsum("ui,ui->u", W, u) / np.maximum(np.linalg.norm(W, axis=1), 1e-12)
     return float(np.mean(1.0 - cos))
+
+
+def _wrench_map(points: np.ndarray, normals: np.ndarray, mu: float, mu_t: float) -> np.ndarray:
+    """(6, 6k): the wrench of the QP's weights (see the module)."""
+    E = np.zeros((6, 6))
+    E[0, :] = 1.0
+    E[1, :2], E[2, 2:4], E[3, 4:] = [mu, -mu], [mu, -mu], [mu_t, -mu_t]
+    frames = contact_frames(normals)
+    r = np.asarray(points, float) - np.mean(points, axis=0)
+    blocks = []
+    for ri, F in zip(r, frames):
+        G = np.zeros((6, 6))
+        G[:3, :3] = F
+        G[3:, :3] = np.cross(ri[:, None], F, axis=0)
+        G[3:, 3:] = F
+        blocks.append(G @ E)
+    return np.hstack(blocks)
+
+
+def _qp_error(A: np.ndarray, g: np.ndarray) -> float:
+    import daqp
+
+    n = A.shape[1]
+    k = n // 6
+    C = np.vstack([np.kron(np.eye(k), np.ones((1, 6))), np.ones((1, n))])  # per-contact sums, the total
+    upper = np.concatenate([np.ones(n), np.ones(k), [1e30]])
+    lower = np.concatenate([np.zeros(n), np.full(k, -1e30), [1.0]])
+    x, _, flag, _ = daqp.solve(A.T @ A, A.T @ g, C, upper, lower, np.zeros(len(upper), dtype=np.int32))
+    if flag < 1:
+        return 1.0
+    return float(np.linalg.norm(A @ np.asarray(x) + g))
+
+
+def qp_dfc(points: np.ndarray, normals: np.ndarray, mu: float, mu_t: float) -> float:
+    if len(points) == 0:
+        return NO_CONTACT
+    return _qp_error(_wrench_map(points, normals, mu, mu_t), np.zeros(6))
+
+
+def qp(points: np.ndarray, normals: np.ndarray, mu: float, mu_t: float, push: float = 0.1) -> float:
+    if len(points) == 0:
+        return NO_CONTACT
+    A = _wrench_map(points, normals, mu, mu_t)
+    return float(np.mean([_qp_error(A, np.concatenate([push * s * e, np.zeros(3)]))
+                          for e in np.eye(3) for s in (1.0, -1.0)]))

@@ -26,8 +26,9 @@ contact_links_mean           mean over evaluated grasps of the hand links within
 coupling_rad_mean            mean over evaluated grasps of how far the tendon-coupled joints
                              (Shadow J0 with J1) break their coupling at the grasp pose; the
                              tendon resolves it during the test, as in the original test.
-contact_num_mean, contact_dist_mm_mean, contact_consis_mm_mean, q1_mean, tdg_mean, dfc_mean,
-fc_contacts_mean             means over evaluated grasps of DexGraspBench's analysis metrics
+contact_num_mean, contact_dist_mm_mean, contact_consis_mm_mean, fc_contacts_mean, q1_mean,
+tdg_mean, dfc_mean, qp_mean, qp_dfc_mean
+                             means over evaluated grasps of DexGraspBench's analysis metrics
                              (harness.grasp.analysis), each also over S (``..._mean_success``)
 n_clamped, clamped_rad_max   rows whose joints ``grasp-import`` moved onto their limits, and the
                              largest such move (0 and None for files that were not imported)
@@ -40,7 +41,7 @@ import numpy as np
 from harness.results import mean_or_none
 
 SIGMA_LEVELS = (1, 2, 3)
-ANALYSIS_KEYS = ("contact_num", "contact_dist_mm", "contact_consis_mm", "fc_contacts", "q1", "tdg", "dfc")
+ANALYSIS_KEYS = ("contact_num", "contact_dist_mm", "contact_consis_mm", "fc_contacts", "q1", "tdg", "dfc", "qp", "qp_dfc")
 ENGINE_PENETRATION_MM = 3.0  # the data engine's own bar for the grasps it keeps
 
 

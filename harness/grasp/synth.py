@@ -170,7 +170,10 @@ def _object_seed(ref: str, scale: float, builtin_index: dict[str, int]) -> int:
         return builtin_index[ref]
     import hashlib
 
-    digest = hashlib.sha256(Path(ref).read_bytes() + f"|{scale!r}".encode()).hexdigest()
+    from harness.sim.meshes import mesh_sha256
+
+    data = Path(ref).read_bytes() if Path(ref).is_file() else mesh_sha256(ref).encode()  # a file, or a pieces folder
+    digest = hashlib.sha256(data + f"|{scale!r}".encode()).hexdigest()
     return 1_000 + int(digest[:12], 16)
 
 
@@ -194,7 +197,6 @@ def synthesize(
     resumes where it stopped. Returns a report with the yield and counts by outcome.
     """
     import dataclasses
-    import hashlib
     import sys
     import time
 
@@ -203,6 +205,7 @@ def synthesize(
     from harness.parallel import worker_pool
     from harness.results import ResultStore, write_json
     from harness.sim.hands import get_hand
+    from harness.sim.meshes import mesh_sha256
     from harness.sim.objects import builtin_objects, is_mesh_ref, resolve_object
 
     protocol = protocol or get_protocol()
@@ -212,10 +215,10 @@ def synthesize(
             "protocol": protocol.to_dict(), "config": dataclasses.asdict(config)}
     if object_scale != 1.0:
         meta["object_scale"] = object_scale
-    meshes = {o: hashlib.sha256(Path(o).read_bytes()).hexdigest() for o in objects
-              if is_mesh_ref(o) and Path(o).is_file()}
+    meshes = {o: mesh_sha256(o) for o in objects if is_mesh_ref(o) and Path(o).exists()}
     if meshes:  # a mesh changed on disk is another run, as for grasp-eval
         meta["mesh_sha256"] = meshes
+        meta["mesh_decomposition"] = "once per file, then scaled"  # before 2026-12-17: CoACD at each scale
     store = ResultStore(out.with_name(out.name + ".parts"), "objects.jsonl", meta, key="object")
     index = {n: i for i, n in enumerate(builtin_objects())}
     skipped: dict[str, str] = {}

@@ -1,10 +1,12 @@
 """Mesh files as convex pieces: what a user's or a dataset's object file becomes.
 
-    several pieces: an OBJ with several ``o`` objects or ``g`` groups, or a directory of
-                    pieces (DexGraspBench's ``convex_piece_*.obj``)
+    several pieces: an OBJ with several ``o`` objects or ``g`` groups, each a closed mesh
+                    (DexGraspNet's ``decomposed.obj``), or a directory of pieces
+                    (DexGraspBench's ``convex_piece_*.obj``)
                         -> one piece each, as the file gives them; a piece that is not
                            convex within ``CONVEX_TOL`` is split on its own by CoACD
-    one mesh:       an OBJ, STL or PLY
+    one mesh:       an OBJ, STL or PLY, or an OBJ whose groups are not all closed (the
+                    patches of one surface)
                         -> CoACD (``threshold`` 0.05), cached on disk by the file's bytes
 
 A file is decomposed once, at its own scale (``decompose``); an object scale then multiplies
@@ -74,9 +76,11 @@ def mesh_signature(ref: str) -> tuple | None:
 
 
 def mesh_sha256(ref: str) -> str:
-    """SHA-256 of a mesh file, or of a pieces directory's files in order."""
+    """SHA-256 of a mesh file's bytes, or of a pieces directory's files (names and bytes) in order."""
+    if not os.path.isdir(ref):
+        return hashlib.sha256(Path(ref).read_bytes()).hexdigest()
     h = hashlib.sha256()
-    for f in piece_files(ref) if os.path.isdir(ref) else [Path(ref)]:
+    for f in piece_files(ref):
         h.update(f.name.encode() + b"\0" + f.read_bytes())
     return h.hexdigest()
 
@@ -89,7 +93,7 @@ def cache_dir() -> Path:
 
 def _read(path: Path, **kw) -> trimesh.Trimesh | trimesh.Scene:
     try:
-        mesh = trimesh.load(path, file_type=path.suffix[1:].lower(), process=False, **kw)
+        mesh = trimesh.load(path, file_type=path.suffix[1:].lower(), **kw)
         for g in mesh.geometry.values() if isinstance(mesh, trimesh.Scene) else [mesh]:
             g.faces  # noqa: B018 - a face pointing past the vertices fails here
     except Exception as e:  # noqa: BLE001 - trimesh raises many kinds for a broken file
@@ -112,7 +116,7 @@ def _pieces(path: Path) -> list[trimesh.Trimesh]:
         scene = _read(path, force="scene", split_objects=True, split_groups=True, group_material=False)
         geoms = [scene.geometry[k] for k in sorted(scene.geometry, key=_natural)]
         geoms = [g for g in geoms if isinstance(g, trimesh.Trimesh) and len(g.faces)]
-        if len(geoms) > 1:
+        if len(geoms) > 1 and all(g.is_watertight for g in geoms):
             return geoms
     mesh = _read(path, force="mesh")
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
