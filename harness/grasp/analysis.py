@@ -66,7 +66,9 @@ def hand_object_contacts(scene: GraspScene, grasp: np.ndarray) -> tuple[np.ndarr
             d.contact.dist[:n][keep].copy())
 
 
-def _tip_contacts(bodies, points, normals, dist, tips: list[int]) -> tuple[np.ndarray, np.ndarray]:
+def _tip_contacts(bodies: np.ndarray, points: np.ndarray, normals: np.ndarray, dist: np.ndarray,
+                  tips: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """One point and unit normal per fingertip body with a contact within ``FC_CONTACT_M``."""
     P, N = [], []
     for tip in tips:
         sel = (bodies == tip) & (np.abs(dist) <= FC_CONTACT_M)

@@ -89,6 +89,7 @@ def q1(points: np.ndarray, normals: np.ndarray, mu: float, n_edges: int = N_CONE
 
 
 def dfc(points: np.ndarray, normals: np.ndarray) -> float:
+    """| sum_i [n_i; p~_i x n_i] | (see the module); NO_CONTACT without contacts."""
     if len(points) == 0:
         return NO_CONTACT
     return float(np.linalg.norm(grasp_matrices(points, normals)[:, :, 0].sum(axis=0)))
@@ -121,6 +122,7 @@ def tdg_directions(n: int = N_TDG_DIRECTIONS, seed: int = 0) -> np.ndarray:
 
 
 def tdg(points: np.ndarray, normals: np.ndarray, mu: float, directions: np.ndarray | None = None) -> float:
+    """mean_u (1 - cos(W(u), u)) over unit force ``directions`` (default: 1,000, seed 0)."""
     if len(points) == 0:
         return NO_CONTACT
     d = tdg_directions() if directions is None else np.asarray(directions, float)
@@ -165,12 +167,15 @@ def _qp_error(A: np.ndarray, g: np.ndarray) -> float:
 
 
 def qp_dfc(points: np.ndarray, normals: np.ndarray, mu: float, mu_t: float) -> float:
+    """min |A x| over the QP's weights: the wrench the contacts leave unbalanced."""
     if len(points) == 0:
         return NO_CONTACT
     return _qp_error(_wrench_map(points, normals, mu, mu_t), np.zeros(6))
 
 
 def qp(points: np.ndarray, normals: np.ndarray, mu: float, mu_t: float, push: float = 0.1) -> float:
+    """The mean of min |A x + g| over the six pushes g = ``push`` (+-e_x, +-e_y, +-e_z), in units
+    of the unit total normal force."""
     if len(points) == 0:
         return NO_CONTACT
     A = _wrench_map(points, normals, mu, mu_t)
