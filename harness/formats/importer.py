@@ -26,7 +26,7 @@ from tqdm import tqdm
 from harness.contract import InputError, joint_limits
 from harness.formats import FORMATS, Format
 from harness.formats import conventions as cv
-from harness.formats.limits import apply_limits
+from harness.formats.limits import DEFAULT_TOLERANCE_RAD, apply_limits
 from harness.formats.source import FormatError, SourceRow
 from harness.sim.meshes import is_mesh_ref
 
@@ -65,8 +65,6 @@ def _check(fmt: Format, stage: str, meshes: str | Path | None, tolerance_rad: fl
 def import_grasps(fmt_name: str, sources: list[str], out: str | Path, meshes: str | Path | None = None,
                   tolerance_rad: float | None = None, stage: str | None = None, progress: bool = True) -> dict:
     """Convert every Shadow Hand row of ``sources`` into the grasp file ``out``; return a report."""
-    from harness.formats.limits import DEFAULT_TOLERANCE_RAD
-
     if fmt_name not in FORMATS:
         raise InputError(f"unknown format {fmt_name!r}; formats: {', '.join(FORMATS)}")
     fmt = FORMATS[fmt_name]
