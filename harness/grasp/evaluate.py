@@ -145,7 +145,9 @@ def evaluate_file(
                 err = str(e)
         pending.append((i, err))
     to_load = sorted({gf.objects[i] for i, err in pending if err is None and is_mesh[gf.objects[i]]})
-    clamped = gf.clamped_rad
+
+    def clamped_rad(i: int) -> float | None:
+        return round(gf.clamped_rad[i], 6) if gf.clamped_rad is not None else None
 
     def record(row: dict) -> None:
         i = row["index"]
@@ -153,7 +155,7 @@ def evaluate_file(
         row["object"] = gf.objects[i]
         row["joints"] = [round(float(x), 6) for x in q[9:]]
         row["sigma_level"] = round(sigma_level(q[9:], st["mean"], st["std"]), 6) if st else None
-        row["clamped_rad"] = round(clamped[i], 6) if clamped is not None else None
+        row["clamped_rad"] = clamped_rad(i)
         if row["status"] == "invalid":
             print(f"row {i}: {row['error']}", file=sys.stderr)
         store.append(row)
@@ -161,8 +163,7 @@ def evaluate_file(
     def reject(i: int, err: str) -> None:
         print(f"row {i}: {err}", file=sys.stderr)
         store.append({"index": i, "object": gf.objects[i], "status": "invalid", "error": err, "penetration_mm": None,
-                      "displacement_mm": {}, "joints": None,
-                      "clamped_rad": round(clamped[i], 6) if clamped is not None else None})
+                      "displacement_mm": {}, "joints": None, "clamped_rad": clamped_rad(i)})
 
     with ExitStack() as stack:
         pool = None

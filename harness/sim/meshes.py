@@ -124,13 +124,19 @@ def _pieces(path: Path) -> list[trimesh.Trimesh]:
     return [mesh]
 
 
+def hull_halfspaces(hull: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
+    """A convex hull's outward unit face normals n_i (F, 3) and offsets d_i (F,): inside is
+    {x : n_i . x <= d_i}."""
+    normals = np.asarray(hull.face_normals)
+    return normals, np.einsum("ij,ij->i", normals, hull.triangles[:, 0])
+
+
 def concavity(piece: trimesh.Trimesh) -> float:
     """How far ``piece`` is from convex, relative to its size: the largest of (the deepest
     vertex below its hull's surface / the hull's bounding diagonal) and, for a closed piece,
     1 - its volume / the hull's."""
     hull = trimesh.convex.convex_hull(piece.vertices)
-    normals = np.asarray(hull.face_normals)
-    offsets = np.einsum("ij,ij->i", normals, hull.triangles[:, 0])
+    normals, offsets = hull_halfspaces(hull)
     depth = float(np.max(-np.max(piece.vertices @ normals.T - offsets, axis=1), initial=0.0))
     diag = float(np.linalg.norm(np.ptp(hull.vertices, axis=0)))
     out = depth / diag if diag > 0 else 0.0

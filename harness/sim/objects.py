@@ -15,7 +15,14 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from harness.sim.meshes import COACD_THRESHOLD, MESH_SUFFIXES, cache_dir, decompose, is_mesh_ref, is_pieces_dir  # noqa: F401
+from harness.sim.meshes import (  # noqa: F401 - cache_dir and is_mesh_ref are this module's API too
+    COACD_THRESHOLD,
+    cache_dir,
+    decompose,
+    hull_halfspaces,
+    is_mesh_ref,
+    is_pieces_dir,
+)
 from harness.sim.transforms import quat_to_matrix
 
 DEFAULT_DENSITY = 500.0
@@ -83,9 +90,7 @@ class Part:
 def _hull_planes(part: Part) -> tuple[np.ndarray, np.ndarray]:
     """Outward unit normals n_i and offsets d_i of the hull, inside = {x : n_i.x <= d_i}."""
     if part._planes is None:
-        hull = trimesh.convex.convex_hull(part.vertices)
-        n = np.asarray(hull.face_normals)
-        object.__setattr__(part, "_planes", (n, np.einsum("ij,ij->i", n, hull.triangles[:, 0])))
+        object.__setattr__(part, "_planes", hull_halfspaces(trimesh.convex.convex_hull(part.vertices)))
     return part._planes
 
 
@@ -344,8 +349,9 @@ def object_names(split: str) -> tuple[str, ...]:
 def expand_object_refs(spec: str) -> list[str]:
     """Objects named by a comma-separated ``spec`` of splits (train, test, all), built-in
     names, mesh files (OBJ, STL, PLY), directories of convex pieces (one object each) and
-    other directories (every mesh file and pieces directory in them, sorted), mixed freely. Mesh paths come back absolute, so a grasp file that names them can be
-    read from anywhere; duplicates are dropped, order is kept."""
+    other directories (every mesh file and pieces directory in them, sorted), mixed freely.
+    Mesh paths come back absolute, so a grasp file that names them can be read from anywhere;
+    duplicates are dropped, order is kept."""
     out: list[str] = []
     for item in (x.strip() for x in spec.split(",")):
         if not item:
