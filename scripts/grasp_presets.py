@@ -1,73 +1,102 @@
-"""The three grasp-test presets side by side, on good grasps and on deliberately weak ones.
+"""Every grasp-test preset on a good set and on its weak kinds; or a user's dataset under every preset.
 
 The good set is the data engine's grasps on the 10 test objects (20 candidates each, the
-default protocol); the weak set is the same grasps with every closing joint opened by a
-seeded uniform 0.1-0.3 rad (clipped to the joint limits). A preset that separates good
-from bad passes the first and fails the second.
+default protocol), or ``--grasps FILE``. Its weak kinds (``harness.grasp.weak``) are the same
+grasps with the fingers opened 0.1-0.3 rad, the root moved 1-3 cm back along the palm normal,
+the hand turned 15-30 degrees about the palm normal, and a two-finger pinch kept. A preset that
+separates good from weak passes the first and fails the rest; the separation column is the
+good rate minus the highest weak rate.
 
     python scripts/grasp_presets.py [--grasps FILE] [--out results/presets] [--workers 2]
+
+``--dataset FILE`` (repeatable) scores grasp files as they are, with no weak kinds: the
+calibration table of what a published dataset (imported with ``harness grasp-import``) scores
+under each preset.
+
+    python scripts/grasp_presets.py --dataset imported.npz --out results/calibration
+
+Every evaluation is a ``grasp-eval`` result folder under ``--out``, so a killed run resumes.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
-import numpy as np
-
-from harness.contract import joint_limits, load_grasp_file
 from harness.grasp.evaluate import evaluate_file
 from harness.grasp.protocol import PRESETS
 from harness.grasp.synth import synthesize
-from harness.sim.hands import get_hand
+from harness.grasp.weak import KINDS, weaken
 from harness.sim.objects import object_names
 
-KEYS = ("success_rate", "success_rate_pen_ok", "penetration_mm_mean", "self_penetration_mm_mean",
-        "contact_links_mean", "diversity_rad")
-
-
-def weaken(src: Path, out: Path, seed: int = 0) -> Path:
-    """``src`` with every closing joint opened by U(0.1, 0.3) rad."""
-    gf = load_grasp_file(src)
-    hand = get_hand(gf.hand or "shadow")
-    lim = joint_limits(hand.name)
-    q = np.array(gf.qpos)
-    opened = np.random.default_rng(seed).uniform(0.1, 0.3, (len(q), hand.n_joints))
-    q[:, 9:] = np.clip(q[:, 9:] - np.asarray(hand.close_direction) * opened, lim[:, 0], lim[:, 1])
-    np.savez(out, qpos=q, object=np.asarray(gf.objects), hand=np.asarray(hand.name))
-    return out
+DETAIL = ("success_rate", "success_rate_pen_ok", "penetration_mm_mean", "contact_links_mean", "n_invalid",
+          "n_unstable")
 
 
 def _fmt(v) -> str:
     if v is None:
-        return "-"
+        return "–"
     return f"{v:.3f}" if isinstance(v, float) else str(v)
+
+
+def _table(head: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
+
+
+def score(sets: dict[str, Path], out: Path, workers: int) -> dict[str, dict[str, dict]]:
+    """summary[label][preset] of grasp-eval on each set under each preset."""
+    summaries: dict[str, dict[str, dict]] = {}
+    for label, path in sets.items():
+        for name, protocol in PRESETS.items():
+            print(f"{label} / {name}", flush=True)
+            s = evaluate_file(path, out / f"{label}_{name}", protocol, workers=workers, progress=False)
+            summaries.setdefault(label, {})[name] = {k: s.get(k) for k in DETAIL} | {"n_grasps": s["n_grasps"]}
+    return summaries
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--grasps", type=Path, default=None, help="good grasps (default: the data engine on the test objects)")
+    ap.add_argument("--dataset", type=Path, action="append", default=[], help="score this grasp file under every preset")
     ap.add_argument("--out", type=Path, default=Path("results/presets"))
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
+    for f in [args.grasps, *args.dataset]:
+        if f is not None and not f.is_file():
+            ap.error(f"no grasp file {str(f)!r}")
     args.out.mkdir(parents=True, exist_ok=True)
-    good = args.grasps
-    if good is None:
-        good = args.out / "test_grasps.npz"
-        synthesize(list(object_names("test")), 20, good, workers=args.workers, progress=False)
-    sets = {"good": good, "weak": weaken(good, args.out / "weak_grasps.npz")}
-    table = []
-    for label, path in sets.items():
-        for name, protocol in PRESETS.items():
-            s = evaluate_file(path, args.out / f"{label}_{name}", protocol, workers=args.workers, progress=False)
-            within = s["success_rate_within_sigma"]
-            table.append([f"{label} ({s['n_grasps']})", name] + [_fmt(s[k]) for k in KEYS]
-                         + [_fmt(within["2"]), _fmt(within["3"])])
-    head = ["grasps", "preset", *KEYS, "success within 2 sigma", "within 3 sigma"]
-    print("| " + " | ".join(head) + " |")
-    print("|" + "---|" * len(head))
-    for row in table:
-        print("| " + " | ".join(row) + " |")
+    if args.dataset:
+        sets = {p.stem: p for p in args.dataset}
+        summaries = score(sets, args.out, args.workers)
+        head = ["dataset", "grasps", *(f"`{n}`" for n in PRESETS)]
+        rows = [[label, str(next(iter(s.values()))["n_grasps"]), *(_fmt(s[n]["success_rate"]) for n in PRESETS)]
+                for label, s in summaries.items()]
+    else:
+        good = args.grasps
+        if good is None:
+            good = args.out / "test_grasps.npz"
+            if not good.exists():
+                synthesize(list(object_names("test")), 20, good, workers=args.workers, progress=False)
+        sets = {"good": good}
+        for kind in KINDS:
+            target = args.out / f"{kind}_grasps.npz"
+            if not target.exists():
+                weaken(kind, good, target)
+            sets[kind] = target
+        summaries = score(sets, args.out, args.workers)
+        head = ["preset", *(f"{k} ({summaries[k][next(iter(PRESETS))]['n_grasps']})" for k in sets), "separation"]
+        rows = []
+        for name in PRESETS:
+            rates = {k: summaries[k][name]["success_rate"] for k in sets}
+            sep = rates["good"] - max(rates[k] for k in KINDS)
+            rows.append([f"`{name}`", *(_fmt(rates[k]) for k in sets), _fmt(sep)])
+    (args.out / "presets.json").write_text(json.dumps(summaries, indent=1))
+    print(_table(head, rows))
+    print()
+    detail = [[label, f"`{n}`", *(_fmt(s[n][k]) for k in DETAIL)] for label, s in summaries.items() for n in PRESETS]
+    print(_table(["grasps", "preset", *DETAIL], detail))
 
 
 if __name__ == "__main__":

@@ -19,6 +19,7 @@ Each field of ``PushProtocol`` that describes the physics maps to MuJoCo model f
     hand_effort                   actuator force range +-effort
     hand_armature                 dof_armature of the hand joints
     hand_condim, hand_solref, hand_solimp   the hand geoms' contact parameters
+    object_solref, object_solimp  the object geoms' (MuJoCo averages a pair's solref and solimp)
     timestep, gravity, integrator, cone, noslip_iterations, impratio   model options
 
 The constants MuJoCo derives from masses and armature at compile time (``body_invweight0``,
@@ -40,6 +41,7 @@ from harness.sim.scene import GraspScene
 from harness.sim.transforms import quat_to_matrix
 
 PHYSICS_FIELDS = ("object_density", "object_mass", "object_friction", "object_lin_damping", "object_ang_damping",
+                  "object_solref", "object_solimp",
                   "hand_friction", "hand_kp", "hand_kv", "hand_effort", "hand_armature", "hand_condim",
                   "hand_solref", "hand_solimp", "timestep", "gravity", "integrator", "cone",
                   "noslip_iterations", "impratio")
@@ -73,6 +75,10 @@ def _configure(scene: GraspScene, p: PushProtocol) -> mujoco.MjModel:
     m.dof_damping[dof + 3:dof + 6] = p.object_ang_damping * inertia_body
     if p.object_friction is not None:
         m.geom_friction[scene.object_geoms] = p.object_friction
+    if p.object_solref is not None:
+        m.geom_solref[scene.object_geoms] = p.object_solref
+    if p.object_solimp is not None:
+        m.geom_solimp[scene.object_geoms, :len(p.object_solimp)] = p.object_solimp
 
     hand = scene.hand_geoms
     if p.hand_friction is not None:

@@ -48,7 +48,8 @@ SQUEEZE_MODES = ("fixed", "normal", "scale")
 _CHOICES = {"squeeze": SQUEEZE_MODES, "force_at": ("com", "origin"), "measure_at": ("com", "origin"),
             "reference": ("push", "initial"), "displacement": ("max", "end"),
             "integrator": (None, "euler", "implicitfast", "implicit", "rk4"), "cone": (None, "pyramidal", "elliptic")}
-_TUPLES = ("directions", "gravity", "object_friction", "hand_friction", "hand_solref", "hand_solimp")
+_TUPLES = ("directions", "gravity", "object_friction", "hand_friction", "hand_solref", "hand_solimp", "object_solref",
+           "object_solimp")
 
 
 @dataclass(frozen=True)
@@ -60,6 +61,8 @@ class PushProtocol:
     object_friction: tuple[float, ...] | None = (2.0, 0.005, 0.0001)  # sliding, torsional, rolling
     object_lin_damping: float = 10.0  # 1/s: deceleration per unit velocity (PhysX linear_damping)
     object_ang_damping: float = 100.0  # 1/s (PhysX angular_damping)
+    object_solref: tuple[float, ...] | None = None  # the object geoms' contact parameters; MuJoCo
+    object_solimp: tuple[float, ...] | None = None  # averages a hand-object pair's (solmix 1 each)
     # hand
     hand_friction: tuple[float, ...] | None = (2.0, 0.005, 0.0001)
     hand_kp: float | None = 400.0  # N m/rad position gain; None: the MJCF's
@@ -177,6 +180,14 @@ _STRICT = dict(
     squeeze="fixed", settle_s=1.0, check_settle=True, force_at="com", measure_at="com", displacement="max",
 )
 
+# PhysX's rigid contacts, stood in for by the stiffest contacts MuJoCo resolves: each value is
+# what ``harness.grasp.rigid_check`` needs (README: the scenediffuser table)
+RIGID_SOLIMP = (0.99, 0.999, 0.0005, 0.5, 2.0)
+_SCENEDIFFUSER = dict(
+    hand_solref=(0.001, 1.0), hand_solimp=RIGID_SOLIMP, object_solref=(0.001, 1.0), object_solimp=RIGID_SOLIMP,
+    timestep=0.0005, cone="elliptic", noslip_iterations=10,
+)
+
 _DEXGRASPBENCH = dict(
     name="dexgraspbench", object_density=None, object_mass=0.03,
     object_friction=(0.6, 0.02, 0.0001), hand_friction=(0.6, 0.02, 0.0001), object_lin_damping=0.0,
@@ -190,7 +201,7 @@ _DEXGRASPBENCH = dict(
 )
 
 PRESETS: dict[str, PushProtocol] = {
-    "scenediffuser": PushProtocol(),
+    "scenediffuser": PushProtocol(**_SCENEDIFFUSER),
     "dexgraspbench": PushProtocol(**_DEXGRASPBENCH),
     "strict": PushProtocol(**_STRICT),
 }

@@ -43,7 +43,7 @@ class HandSpec:
     builder: Callable[[], mujoco.MjSpec]
     fingers: tuple[tuple[str, ...], ...] = ()
     """Each finger's bodies from its base to its tip, DexGraspBench's finger grouping; the last
-    body of each is its fingertip."""
+    body of each is its fingertip, and a hand's opposing finger (the thumb) comes last."""
     contact_bodies: tuple[str, ...] = ()
     """The palm and phalanx bodies that DexGraspBench's ``contact_num`` counts."""
 

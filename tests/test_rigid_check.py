@@ -1,0 +1,70 @@
+"""The rigid-contact check behind the scenediffuser preset's contact model.
+
+The closed form of the steady depth (equation (1) of ``harness.grasp.rigid_check``) is checked
+against MuJoCo's simulation of the pads; then every contact parameter of the preset is shown to
+be needed: with it back at the value it had before, the check fails.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from harness.grasp.protocol import PRESETS, PushProtocol, get_protocol
+from harness.grasp.rigid_check import MAX_DEPTH_MM, closed_form_depth_m, pad_check, preset_load
+
+SCENEDIFFUSER = PRESETS["scenediffuser"]
+ORIGINAL = PushProtocol()  # the authors' numbers with the MJCF's contacts: the preset before issue 20
+
+
+@pytest.fixture(scope="module")
+def load():
+    return preset_load(SCENEDIFFUSER)
+
+
+@pytest.mark.parametrize("force_n, box_kg, pad_kg, solref, solimp, dt", [
+    (50.0, 0.1, 0.02, (0.004, 1.0), (0.99, 0.999, 0.0005, 0.5, 2.0), 0.002),
+    (2000.0, 0.03, 0.005, (0.002, 1.0), (0.99, 0.999, 0.0005, 0.5, 2.0), 0.001),
+    (5.0, 1.0, 0.5, (0.02, 1.0), (0.9, 0.95, 0.001, 0.5, 2.0), 0.002),
+    (300.0, 0.2, 0.1, (0.001, 0.7), (0.95, 0.99, 0.002, 0.3, 3.0), 0.002),  # tau clamped to 2 steps
+])
+def test_the_closed_form_depth_is_what_mujoco_simulates(force_n, box_kg, pad_kg, solref, solimp, dt):
+    p = get_protocol("scenediffuser", hand_solref=solref, hand_solimp=solimp, object_solref=solref,
+                     object_solimp=solimp, timestep=dt)
+    r = pad_check(p, force_n, box_kg, pad_kg)
+    assert r.depth_mm > 0.01
+    assert r.depth_mm == pytest.approx(r.depth_closed_form_mm, rel=1e-3)
+
+
+def test_a_pairs_parameters_are_the_mean_of_its_two_geoms():
+    stiff = (0.99, 0.999, 0.0005, 0.5, 2.0)
+    p = get_protocol("scenediffuser", hand_solimp=stiff, object_solimp=stiff, hand_solref=(0.001, 1.0),
+                     object_solref=(0.01, 1.0))
+    r = pad_check(p, 500.0, 0.05, 0.5)
+    assert r.depth_mm == pytest.approx(r.depth_closed_form_mm, rel=1e-3)  # solref (0.0055, 1)
+    for own in ((0.001, 1.0), (0.01, 1.0)):  # neither geom's own solref alone
+        A = 1 / 0.05 + 1 / 0.5
+        assert abs(closed_form_depth_m(500.0, A, own, stiff, p.timestep) * 1000 - r.depth_mm) > 0.1 * r.depth_mm
+
+
+def test_the_scenediffuser_contacts_are_rigid_at_its_own_load(load):
+    force_n, box_kg, pad_kg = load
+    assert force_n == pytest.approx(100.0 / 0.02)  # its 100 N m drive limit at a fingertip
+    assert 0.02 < box_kg < 0.04  # the lightest test object at 1000 kg/m^3
+    r = pad_check(SCENEDIFFUSER, *load)
+    assert r.passed, r.failures
+    assert r.depth_mm < MAX_DEPTH_MM
+    assert r.slip_mm["1.2 y"] > 20  # and it slides above the friction limit
+    assert not pad_check(ORIGINAL, *load).passed
+
+
+@pytest.mark.parametrize("field, reason", [
+    ("hand_solref", "depth"), ("hand_solimp", "depth"), ("object_solref", "depth"), ("object_solimp", "depth"),
+    ("timestep", "depth"),  # 2 ms: refsafe raises tau to 4 ms
+    ("cone", "slips"), ("noslip_iterations", "slips"),
+])
+def test_every_contact_parameter_of_scenediffuser_is_needed(load, field, reason):
+    dropped = dataclasses.replace(SCENEDIFFUSER, **{field: getattr(ORIGINAL, field)})
+    r = pad_check(dropped, *load)
+    assert any(f.startswith(reason) for f in r.failures), (field, r.failures)
