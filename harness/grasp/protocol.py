@@ -29,11 +29,13 @@ Three presets:
 
 ``strict`` (the default): this harness's own test: no damping, a 0.05 rad squeeze,
     the largest displacement during each push at the centre of mass, settling held to the
-    same limit. It is the default because it separates good grasps from weak ones, where
-    the faithful SceneDiffuser test in MuJoCo does not (README: the test protocols).
+    same limit. It is the default because it separates good grasps from their weak kinds
+    best on average (README: the test protocols).
 ``scenediffuser``: the SceneDiffuser authors' IsaacGym test
     (``envs/tasks/grasp_test_force.yaml``, ``grasp_test_force_shadowhand.py``) mapped to
-    MuJoCo; the README's table gives every value, the original and the mapping.
+    MuJoCo, with contacts that stand in for PhysX's rigid ones (chosen by
+    ``harness.grasp.rigid_check``, at a 0.5 ms step); the README's table gives every value,
+    the original and the mapping.
 ``dexgraspbench``: DexGraspBench's MuJoCo test (JYChen18/DexGraspBench,
     ``config/task/eval.yaml`` at commit cbfd520 and ``src/task/eval_func``).
 """

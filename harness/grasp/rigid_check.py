@@ -92,8 +92,8 @@ def closed_form_depth_m(force_n: float, inv_weight: float, solref, solimp, times
 
 @dataclass(frozen=True)
 class PadCheck:
-    depth_mm: float  # steady penetration of each pad, simulated
-    depth_closed_form_mm: float  # equation (1)
+    depth_mm: float  # steady penetration of each pad, simulated (inf: the box was squeezed out)
+    depth_closed_form_mm: float  # equation (1), for elliptic cones
     slip_mm: dict[str, float]  # box displacement under each tangential load, e.g. "0.9 y"
     max_displacement_mm: float  # the protocol's success limit
 
@@ -149,7 +149,8 @@ def pad_check(p: PushProtocol, force_n: float, box_mass_kg: float, pad_mass_kg: 
     d = mujoco.MjData(m)
     d.ctrl[:] = force_n
     mujoco.mj_step(m, d, int(round(SETTLE_S / p.timestep)))
-    depth_m = float(-d.contact.dist[:d.ncon].min()) if d.ncon else 0.0
+    pads = {int(m.geom_bodyid[g]) for c in d.contact[:d.ncon] for g in (c.geom1, c.geom2)} - {m.body("box").id}
+    depth_m = float(-d.contact.dist[:d.ncon].min()) if len(pads) == 2 else float("inf")  # else squeezed out
     box = m.body("box").id
     A = m.body_invweight0[box, 0] + m.body_invweight0[m.body("pad+1").id, 0]
     ref, imp = pair_parameters(p)
