@@ -24,10 +24,16 @@ import argparse
 import json
 from pathlib import Path
 
+import hashlib
+import sys
+
+from harness.contract import InputError, load_grasp_file
 from harness.grasp.evaluate import evaluate_file
 from harness.grasp.protocol import PRESETS
 from harness.grasp.synth import synthesize
-from harness.grasp.weak import KINDS, weaken
+from harness.grasp.weak import KINDS, has_pinch, weaken
+from harness.results import ResumeMismatch
+from harness.sim.hands import get_hand
 from harness.sim.objects import object_names
 
 DETAIL = ("success_rate", "success_rate_pen_ok", "penetration_mm_mean", "contact_links_mean", "n_invalid",
@@ -56,19 +62,40 @@ def score(sets: dict[str, Path], out: Path, workers: int) -> dict[str, dict[str,
     return summaries
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--grasps", type=Path, default=None, help="good grasps (default: the data engine on the test objects)")
-    ap.add_argument("--dataset", type=Path, action="append", default=[], help="score this grasp file under every preset")
-    ap.add_argument("--out", type=Path, default=Path("results/presets"))
-    ap.add_argument("--workers", type=int, default=2)
-    args = ap.parse_args()
-    for f in [args.grasps, *args.dataset]:
-        if f is not None and not f.is_file():
-            ap.error(f"no grasp file {str(f)!r}")
+def _labels(paths: list[Path]) -> dict[str, Path]:
+    """One label per dataset: its file stem, numbered where two share one."""
+    out: dict[str, Path] = {}
+    for p in paths:
+        label, k = p.stem, 2
+        while label in out:
+            label, k = f"{p.stem}_{k}", k + 1
+        out[label] = p
+    return out
+
+
+def weak_sets(good: Path, out: Path) -> dict[str, Path]:
+    """The weak kinds of ``good`` under ``out``, made again when ``good`` changed."""
+    sha = hashlib.sha256(good.read_bytes()).hexdigest()
+    stamp = out / "weak_source.sha256"
+    fresh = stamp.exists() and stamp.read_text().strip() == sha
+    hand = get_hand(load_grasp_file(good).hand or "shadow")
+    sets = {}
+    for kind in KINDS:
+        if kind == "pinch" and not has_pinch(hand):
+            print(f"no pinch: hand {hand.name!r} has {len(hand.fingers)} fingers", file=sys.stderr)
+            continue
+        target = out / f"{kind}_grasps.npz"
+        if not (fresh and target.exists()):
+            weaken(kind, good, target)
+        sets[kind] = target
+    stamp.write_text(sha + "\n")
+    return sets
+
+
+def run(args) -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     if args.dataset:
-        sets = {p.stem: p for p in args.dataset}
+        sets = _labels(args.dataset)
         summaries = score(sets, args.out, args.workers)
         head = ["dataset", "grasps", *(f"`{n}`" for n in PRESETS)]
         rows = [[label, str(next(iter(s.values()))["n_grasps"]), *(_fmt(s[n]["success_rate"]) for n in PRESETS)]
@@ -79,24 +106,42 @@ def main() -> None:
             good = args.out / "test_grasps.npz"
             if not good.exists():
                 synthesize(list(object_names("test")), 20, good, workers=args.workers, progress=False)
-        sets = {"good": good}
-        for kind in KINDS:
-            target = args.out / f"{kind}_grasps.npz"
-            if not target.exists():
-                weaken(kind, good, target)
-            sets[kind] = target
+        sets = {"good": good, **weak_sets(good, args.out)}
         summaries = score(sets, args.out, args.workers)
-        head = ["preset", *(f"{k} ({summaries[k][next(iter(PRESETS))]['n_grasps']})" for k in sets), "separation"]
+        weak = [k for k in sets if k != "good"]
+        head = ["preset", *(f"{k} ({summaries[k][next(iter(PRESETS))]['n_grasps']})" for k in sets),
+                "good − worst weak", "good − mean weak", "unstable rows (good, weak)"]
         rows = []
         for name in PRESETS:
             rates = {k: summaries[k][name]["success_rate"] for k in sets}
-            sep = rates["good"] - max(rates[k] for k in KINDS)
-            rows.append([f"`{name}`", *(_fmt(rates[k]) for k in sets), _fmt(sep)])
+            worst = rates["good"] - max(rates[k] for k in weak)
+            mean = rates["good"] - sum(rates[k] for k in weak) / len(weak)
+            unstable = ", ".join(str(summaries[k][name]["n_unstable"]) for k in sets)
+            rows.append([f"`{name}`", *(_fmt(rates[k]) for k in sets), _fmt(worst), _fmt(mean), unstable])
     (args.out / "presets.json").write_text(json.dumps(summaries, indent=1))
     print(_table(head, rows))
     print()
     detail = [[label, f"`{n}`", *(_fmt(s[n][k]) for k in DETAIL)] for label, s in summaries.items() for n in PRESETS]
     print(_table(["grasps", "preset", *DETAIL], detail))
+
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--grasps", type=Path, default=None, help="good grasps (default: the data engine on the test objects)")
+    ap.add_argument("--dataset", type=Path, action="append", default=[], help="score this grasp file under every preset")
+    ap.add_argument("--out", type=Path, default=Path("results/presets"))
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args()
+    for f in [args.grasps, *args.dataset]:
+        if f is not None and not f.is_file():
+            ap.error(f"no grasp file {str(f)!r}")
+    if args.out.exists() and not args.out.is_dir():
+        ap.error(f"--out {str(args.out)!r} is a file, not a folder")
+    try:
+        run(args)
+    except (InputError, ResumeMismatch, ValueError, OSError) as e:
+        sys.exit(f"grasp_presets: {e}")
 
 
 if __name__ == "__main__":

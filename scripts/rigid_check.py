@@ -1,19 +1,33 @@
-"""The rigid-contact check (``harness.grasp.rigid_check``) for every preset, and for the
-``scenediffuser`` preset with each of its contact parameters put back to the value it had
-before (the MJCF's contacts at the original's 2 ms step).
+"""The procedure that chose the ``scenediffuser`` preset's contacts, and its numbers.
 
-    python scripts/rigid_check.py
+1. The rigid-contact check (``harness.grasp.rigid_check``) for every preset, and for
+   ``scenediffuser`` with each of its contact parameters put back to the value it had before
+   (the MJCF's contacts at the original's 2 ms step). It admits the contact model.
+2. The step: the same 1 mm depth limit in the test itself. For each step (2, 1, 0.5 ms, the
+   time constant two steps), the depth of the deepest hand-object contact at the end of the
+   hold, over the good set (the data engine's grasps on the test objects; ``--grasps``). The
+   preset takes the largest step at which every grasp stays under 1 mm. Only depths are read,
+   no verdict.
+
+    python scripts/rigid_check.py [--grasps FILE] [--workers 2] [--no-steps]
 """
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
+import sys
+from pathlib import Path
 
+import numpy as np
+
+from harness.contract import InputError, load_grasp_file
 from harness.grasp.protocol import PRESETS, PushProtocol
-from harness.grasp.rigid_check import pad_check, preset_load
+from harness.grasp.rigid_check import MAX_DEPTH_MM, pad_check, preset_load
 
 CONTACT_FIELDS = ("hand_solref", "hand_solimp", "object_solref", "object_solimp", "timestep", "cone",
                   "noslip_iterations", "impratio")
+STEPS_S = (0.002, 0.001, 0.0005)
 
 
 def _mm(v: float) -> str:
@@ -30,7 +44,54 @@ def _row(label: str, p: PushProtocol, load: tuple[float, float, float]) -> str:
             f"| {_mm(below)} | {_mm(above)} | {verdict} |")
 
 
+def at_step(p: PushProtocol, step_s: float) -> PushProtocol:
+    """``p`` at ``step_s``, the contacts' time constant two steps (the shortest MuJoCo keeps)."""
+    return dataclasses.replace(p, timestep=step_s, hand_solref=(2 * step_s, 1.0), object_solref=(2 * step_s, 1.0))
+
+
+def hold_depth_mm(args) -> float:
+    """The deepest hand-object contact at the end of the hold of one grasp under a protocol."""
+    from harness.grasp.evaluate import scene_for
+    from harness.grasp.push_test import push_test
+
+    obj, scale, q, proto = args
+    scene, _ = scene_for("shadow", obj, scale)
+    p = PushProtocol.from_dict(proto)
+    geoms = set(scene.object_geoms.tolist())
+    last = {"mm": 0.0}
+
+    def observe(data, phase, _disp) -> None:
+        if phase == "settle":
+            c = data.contact[:data.ncon]
+            depth = [-k.dist for k in c if (k.geom1 in geoms) != (k.geom2 in geoms)]
+            last["mm"] = max(depth, default=0.0) * 1000
+
+    push_test(scene, np.asarray(q), dataclasses.replace(p, directions=()), observer=observe)
+    return last["mm"]
+
+
+def steps_table(grasps: Path, workers: int) -> None:
+    from harness.parallel import worker_pool
+
+    gf = load_grasp_file(grasps)
+    print(f"\n| step (ms) | τ (ms) | end-of-hold depth, median (mm) | 90th percentile | max | grasps over {MAX_DEPTH_MM} mm |")
+    print("|---|---|---|---|---|---|")
+    with worker_pool(workers) as pool:
+        for step in STEPS_S:
+            proto = at_step(PRESETS["scenediffuser"], step).to_dict()
+            tasks = [(o, s, q.tolist(), proto) for q, o, s in zip(gf.qpos, gf.objects, gf.scales)]
+            e = np.array(pool.map(hold_depth_mm, tasks))
+            print(f"| {step * 1000:g} | {2 * step * 1000:g} | {np.median(e):.3f} | {np.percentile(e, 90):.3f} "
+                  f"| {e.max():.3f} | {(e >= MAX_DEPTH_MM).sum()} of {len(e)} |", flush=True)
+
+
 def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--grasps", type=Path, default=Path("results/presets/test_grasps.npz"),
+                    help="the good set (made by the data engine on the test objects when missing)")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--no-steps", action="store_true", help="the pad check only")
+    args = ap.parse_args()
     print("| protocol | pad force (N) | box (g) | depth (mm) | closed form (mm) | slip below the limit (mm) "
           "| slip above (mm) | check |")
     print("|---|---|---|---|---|---|---|---|")
@@ -43,6 +104,21 @@ def main() -> None:
             print(_row(f"`scenediffuser`, `{f}` = {getattr(before, f)!r}", dataclasses.replace(sd, **{f: getattr(before, f)}),
                        loads["scenediffuser"]))
     print(_row("`scenediffuser` as before (the MJCF's contacts)", before, loads["scenediffuser"]))
+    for step in STEPS_S:
+        print(_row(f"`scenediffuser` at a {step * 1000:g} ms step, τ {2 * step * 1000:g} ms", at_step(sd, step),
+                   loads["scenediffuser"]))
+    if args.no_steps:
+        return
+    if not args.grasps.exists():
+        from harness.grasp.synth import synthesize
+        from harness.sim.objects import object_names
+
+        args.grasps.parent.mkdir(parents=True, exist_ok=True)
+        synthesize(list(object_names("test")), 20, args.grasps, workers=args.workers, progress=False)
+    try:
+        steps_table(args.grasps, args.workers)
+    except InputError as e:
+        sys.exit(f"rigid_check: {e}")
 
 
 if __name__ == "__main__":

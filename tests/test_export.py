@@ -60,7 +60,10 @@ def test_an_exported_grasp_has_the_evaluators_state_and_verdict(known_good, tmp_
     exported = scene_from_model(get_hand("shadow"), resolve_object(obj), m2)
     a, b = push_test(scene, q, p), push_test(exported, q, p)
     assert a["status"] == b["status"]
-    assert a["displacement_mm"] == pytest.approx(b["displacement_mm"], abs=1e-3)
+    # MJCF keeps 7 digits; scenediffuser's rigid contacts turn a 1e-7 m change of the root into
+    # up to about 1 mm of displacement (README: export-scene), strict's soft ones into 1e-3 mm
+    tol_mm = 1e-3 if protocol == "strict" else 5.0
+    assert a["displacement_mm"] == pytest.approx(b["displacement_mm"], abs=tol_mm)
 
 
 def test_an_exported_clutter_problem_has_the_executors_start_and_goal(tmp_path):

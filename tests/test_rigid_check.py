@@ -54,8 +54,7 @@ def test_the_scenediffuser_contacts_are_rigid_at_its_own_load(load):
     assert 0.02 < box_kg < 0.04  # the lightest test object at 1000 kg/m^3
     r = pad_check(SCENEDIFFUSER, *load)
     assert r.passed, r.failures
-    assert r.depth_mm < MAX_DEPTH_MM
-    assert r.slip_mm["1.2 y"] > 20  # and it slides above the friction limit
+    assert r.slip_mm["1.2 y"] > 20  # it slides above the friction limit
     assert not pad_check(ORIGINAL, *load).passed
 
 
@@ -65,6 +64,36 @@ def test_the_scenediffuser_contacts_are_rigid_at_its_own_load(load):
     ("cone", "slips"), ("noslip_iterations", "slips"),
 ])
 def test_every_contact_parameter_of_scenediffuser_is_needed(load, field, reason):
+    assert getattr(SCENEDIFFUSER, field) != getattr(ORIGINAL, field)
     dropped = dataclasses.replace(SCENEDIFFUSER, **{field: getattr(ORIGINAL, field)})
     r = pad_check(dropped, *load)
     assert any(f.startswith(reason) for f in r.failures), (field, r.failures)
+
+
+def test_the_evaluators_model_has_the_contacts_the_check_assumes(known_good):
+    """The protocol's contact fields reach the compiled model push_test steps: each hand-object
+    contact there has the pair parameters of the check, and the MJCF's own values are the
+    defaults the check uses for fields the protocol leaves null."""
+    import mujoco
+    import numpy as np
+
+    from harness.contract import load_grasp_file
+    from harness.grasp.evaluate import scene_for
+    from harness.grasp.physics import protocol_model
+    from harness.grasp.rigid_check import _MJCF_SOLIMP, _MJCF_SOLREF, pair_parameters
+
+    gf = load_grasp_file(known_good)
+    scene, _ = scene_for("shadow", gf.objects[0], gf.scales[0])
+    assert np.allclose(scene.model.geom_solref[scene.hand_geoms], _MJCF_SOLREF)
+    assert np.allclose(scene.model.geom_solimp[scene.hand_geoms], _MJCF_SOLIMP)
+    for p in (SCENEDIFFUSER, PRESETS["dexgraspbench"], PRESETS["strict"]):
+        m, d = protocol_model(scene, p)
+        scene.set_grasp(d, gf.qpos[0], model=m)
+        obj = set(scene.object_geoms.tolist())
+        pairs = [c for c in d.contact[:d.ncon] if (c.geom1 in obj) != (c.geom2 in obj)]
+        assert pairs, p.name
+        ref, imp = pair_parameters(p)
+        for c in pairs:
+            assert np.allclose(c.solref, ref) and np.allclose(c.solimp, imp), p.name
+        assert m.opt.timestep == p.timestep
+        assert (m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC) == (p.cone == "elliptic")

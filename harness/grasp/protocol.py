@@ -50,21 +50,25 @@ SQUEEZE_MODES = ("fixed", "normal", "scale")
 _CHOICES = {"squeeze": SQUEEZE_MODES, "force_at": ("com", "origin"), "measure_at": ("com", "origin"),
             "reference": ("push", "initial"), "displacement": ("max", "end"),
             "integrator": (None, "euler", "implicitfast", "implicit", "rk4"), "cone": (None, "pyramidal", "elliptic")}
+_LATER = ("object_solref", "object_solimp")  # issue 20
 _TUPLES = ("directions", "gravity", "object_friction", "hand_friction", "hand_solref", "hand_solimp", "object_solref",
            "object_solimp")
 
 
 @dataclass(frozen=True)
 class PushProtocol:
-    name: str = "scenediffuser"
+    """``PushProtocol()`` holds the SceneDiffuser test's numbers with the MJCF's contacts; the
+    presets (``PRESETS``) are the named, complete protocols."""
+
+    name: str = "custom"
     # object
     object_density: float | None = 1000.0  # kg/m^3; None: the asset's (built-ins: 500)
     object_mass: float | None = None  # kg, set through the density whatever the mesh (wins over density)
     object_friction: tuple[float, ...] | None = (2.0, 0.005, 0.0001)  # sliding, torsional, rolling
     object_lin_damping: float = 10.0  # 1/s: deceleration per unit velocity (PhysX linear_damping)
     object_ang_damping: float = 100.0  # 1/s (PhysX angular_damping)
-    object_solref: tuple[float, ...] | None = None  # the object geoms' contact parameters; MuJoCo
-    object_solimp: tuple[float, ...] | None = None  # averages a hand-object pair's (solmix 1 each)
+    object_solref: tuple[float, ...] | None = None  # the object geoms' contact parameters; a hand-object
+    object_solimp: tuple[float, ...] | None = None  # pair takes the mean of its geoms' (equal priority)
     # hand
     hand_friction: tuple[float, ...] | None = (2.0, 0.005, 0.0001)
     hand_kp: float | None = 400.0  # N m/rad position gain; None: the MJCF's
@@ -130,6 +134,16 @@ class PushProtocol:
                 raise ValueError(f"protocol {f} must be >= 0, got {getattr(self, f)}")
         if self.check_every < 1 or self.approach_waypoints < 1 or self.normal_object_points < 1:
             raise ValueError("protocol check_every, approach_waypoints and normal_object_points must be >= 1")
+        for f in ("hand_solref", "object_solref"):
+            v = getattr(self, f)
+            if v is not None and not (len(v) == 2 and v[0] > 0 and v[1] > 0):
+                raise ValueError(f"protocol {f} must be null or [timeconst > 0, dampratio > 0], got {list(v)}")
+        for f in ("hand_solimp", "object_solimp"):
+            v = getattr(self, f)
+            if v is not None and not (len(v) in (3, 5) and 0 < v[0] < 1 and 0 < v[1] < 1 and v[2] > 0
+                                      and (len(v) == 3 or (0 < v[3] < 1 and v[4] >= 1))):
+                raise ValueError(f"protocol {f} must be null or [d0, dmax, width(, midpoint, power)] with d0 and dmax "
+                                 f"in (0, 1), width > 0, midpoint in (0, 1), power >= 1; got {list(v)}")
         for f in ("object_density", "object_mass", "hand_kp", "hand_effort", "hand_max_speed"):
             v = getattr(self, f)
             if v is not None and not v > 0:
@@ -158,11 +172,13 @@ class PushProtocol:
         return self.approach_steps + self.settle_steps + self.push_steps * len(self.directions)
 
     def to_dict(self) -> dict:
+        """Every field, tuples as lists; fields added later are left out while null, so result
+        folders written before them still resume."""
         d = dataclasses.asdict(self)
         for f in _TUPLES:
             if d[f] is not None:
                 d[f] = list(d[f])
-        return d
+        return {k: v for k, v in d.items() if not (k in _LATER and v is None)}
 
     @classmethod
     def from_dict(cls, d: dict) -> "PushProtocol":
@@ -186,7 +202,7 @@ _STRICT = dict(
 # what ``harness.grasp.rigid_check`` needs (README: the scenediffuser table)
 RIGID_SOLIMP = (0.99, 0.999, 0.0005, 0.5, 2.0)
 _SCENEDIFFUSER = dict(
-    hand_solref=(0.001, 1.0), hand_solimp=RIGID_SOLIMP, object_solref=(0.001, 1.0), object_solimp=RIGID_SOLIMP,
+    name="scenediffuser", hand_solref=(0.001, 1.0), hand_solimp=RIGID_SOLIMP, object_solref=(0.001, 1.0), object_solimp=RIGID_SOLIMP,
     timestep=0.0005, cone="elliptic", noslip_iterations=10,
 )
 

@@ -2,8 +2,8 @@
 
 Each kind changes one thing of a grasp row q = (t, rot6d, joints), seeded per file:
 
-``opened``  every closing joint opened by U(0.1, 0.3) rad (clipped to the joint limits);
-            the root stays.
+``opened``  every closing joint opened by U(0.1, 0.3) rad, or a slide by U(5, 15) mm
+            (clipped to the joint limits); the root stays.
 ``moved``   the root moved U(1, 3) cm away from the object along the palm normal n (the
             hand's ``approach_axis`` in the world at the grasp): t' = t - s n. The joints stay.
 ``turned``  the whole hand turned U(15, 30) degrees, of random sign, about the palm normal
@@ -31,6 +31,7 @@ from harness.sim.transforms import axis_angle, make_T, matrix_to_rot6d, rot6d_to
 
 KINDS = ("opened", "moved", "turned", "pinch")
 OPENED_RAD = (0.1, 0.3)
+OPENED_M = (0.005, 0.015)  # slides (a gripper's fingers)
 MOVED_M = (0.01, 0.03)
 TURNED_DEG = (15.0, 30.0)
 
@@ -44,10 +45,12 @@ def palm_frame(scene: GraspScene, grasp: np.ndarray) -> tuple[np.ndarray, np.nda
     return n / np.linalg.norm(n), c
 
 
-def opened(hand: HandSpec, grasp: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+def opened(hand: HandSpec, grasp: np.ndarray, rng: np.random.Generator, is_slide: np.ndarray) -> np.ndarray:
     q = np.array(grasp, float)
     lim = joint_limits(hand.name)
-    amount = rng.uniform(*OPENED_RAD, hand.n_joints)
+    u = rng.uniform(0.0, 1.0, hand.n_joints)
+    lo, hi = np.where(is_slide, OPENED_M[0], OPENED_RAD[0]), np.where(is_slide, OPENED_M[1], OPENED_RAD[1])
+    amount = lo + u * (hi - lo)
     q[9:] = np.clip(q[9:] - np.asarray(hand.close_direction) * amount, lim[:, 0], lim[:, 1])
     return q
 
@@ -91,7 +94,7 @@ def _finger_distance(scene: GraspScene, data: mujoco.MjData, bodies: tuple[str, 
 
 def pinch(scene: GraspScene, grasp: np.ndarray) -> np.ndarray:
     hand = scene.hand
-    if len(hand.fingers) < 3:
+    if not has_pinch(hand):
         raise ValueError(f"hand {hand.name!r} has {len(hand.fingers)} fingers: no pinch to keep")
     thumb = len(hand.fingers) - 1
     data = mujoco.MjData(scene.model)
@@ -106,24 +109,51 @@ def pinch(scene: GraspScene, grasp: np.ndarray) -> np.ndarray:
     return q
 
 
+def has_pinch(hand: HandSpec) -> bool:
+    return len(hand.fingers) >= 3
+
+
+def _slide_joints(hand: HandSpec) -> np.ndarray:
+    m = hand.build().compile()
+    return np.array([int(m.jnt_type[m.joint(n).id]) == int(mujoco.mjtJoint.mjJNT_SLIDE) for n in hand.joint_names])
+
+
 def weaken(kind: str, src: str | Path, out: str | Path, seed: int = 0) -> Path:
-    """Write ``kind`` of every row of the grasp file ``src`` to ``out`` (same objects and scales)."""
+    """Write ``kind`` of every row of the grasp file ``src`` to ``out``: the same arrays (objects,
+    scales, import records) with the rows changed. A row whose object cannot be loaded gets NaN
+    joints and an ``import_error``, so grasp-eval counts it invalid. The file is written whole
+    or not at all."""
     from harness.grasp.evaluate import scene_for
 
     if kind not in KINDS:
         raise ValueError(f"unknown weak kind {kind!r}; use one of {', '.join(KINDS)}")
     gf: GraspFile = load_grasp_file(src)
     hand = get_hand(gf.hand or "shadow")
+    if kind == "pinch" and not has_pinch(hand):
+        raise ValueError(f"hand {hand.name!r} has {len(hand.fingers)} fingers: no pinch to keep")
     rng = np.random.default_rng([seed, KINDS.index(kind)])
+    slides = _slide_joints(hand)
+    errors = list(gf.import_errors or [""] * len(gf.qpos))
     rows = []
-    for q, obj, scale in zip(gf.qpos, gf.objects, gf.scales):
+    for i, (q, obj, scale) in enumerate(zip(gf.qpos, gf.objects, gf.scales)):
         if kind == "opened":
-            rows.append(opened(hand, q, rng))
+            rows.append(opened(hand, q, rng, slides))
             continue
-        scene, _ = scene_for(hand.name, obj, scale)
+        try:
+            scene, _ = scene_for(hand.name, obj, scale)
+        except (ValueError, OSError) as e:
+            rows.append(np.full_like(np.asarray(q, float), np.nan))
+            errors[i] = errors[i] or f"weak {kind}: object {obj!r}: {e}"
+            continue
         rows.append(moved(scene, q, rng) if kind == "moved" else turned(scene, q, rng) if kind == "turned"
                     else pinch(scene, q))
+    with np.load(src, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays.update(qpos=np.asarray(rows, float), hand=np.asarray(hand.name))
+    if any(errors):
+        arrays["import_error"] = np.asarray(errors)
     out = Path(out)
-    np.savez(out, qpos=np.asarray(rows, float), object=np.asarray(gf.objects), object_scale=np.asarray(gf.scales),
-             hand=np.asarray(hand.name))
+    tmp = out.with_name(out.name + ".tmp.npz")
+    np.savez(tmp, **arrays)
+    tmp.replace(out)
     return out
