@@ -23,7 +23,7 @@ import numpy as np
 
 from harness.contract import InputError, load_grasp_file
 from harness.grasp.protocol import PRESETS, PushProtocol
-from harness.grasp.rigid_check import MAX_DEPTH_MM, pad_check, preset_load
+from harness.grasp.rigid_check import MAX_DEPTH_MM, end_of_hold_depth_mm, pad_check, preset_load
 
 CONTACT_FIELDS = ("hand_solref", "hand_solimp", "object_solref", "object_solimp", "timestep", "cone",
                   "noslip_iterations", "impratio")
@@ -50,24 +50,11 @@ def at_step(p: PushProtocol, step_s: float) -> PushProtocol:
 
 
 def hold_depth_mm(args) -> float:
-    """The deepest hand-object contact at the end of the hold of one grasp under a protocol."""
     from harness.grasp.evaluate import scene_for
-    from harness.grasp.push_test import push_test
 
     obj, scale, q, proto = args
     scene, _ = scene_for("shadow", obj, scale)
-    p = PushProtocol.from_dict(proto)
-    geoms = set(scene.object_geoms.tolist())
-    last = {"mm": 0.0}
-
-    def observe(data, phase, _disp) -> None:
-        if phase == "settle":
-            c = data.contact[:data.ncon]
-            depth = [-k.dist for k in c if (k.geom1 in geoms) != (k.geom2 in geoms)]
-            last["mm"] = max(depth, default=0.0) * 1000
-
-    push_test(scene, np.asarray(q), dataclasses.replace(p, directions=()), observer=observe)
-    return last["mm"]
+    return end_of_hold_depth_mm(scene, np.asarray(q), PushProtocol.from_dict(proto))
 
 
 def steps_table(grasps: Path, workers: int) -> None:

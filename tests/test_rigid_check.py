@@ -97,3 +97,18 @@ def test_the_evaluators_model_has_the_contacts_the_check_assumes(known_good):
             assert np.allclose(c.solref, ref) and np.allclose(c.solimp, imp), p.name
         assert m.opt.timestep == p.timestep
         assert (m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC) == (p.cone == "elliptic")
+
+
+def test_the_good_grasps_contacts_stay_under_the_depth_limit_in_the_test_itself(known_good):
+    from harness.contract import load_grasp_file
+    from harness.grasp.evaluate import scene_for
+    from harness.grasp.rigid_check import end_of_hold_depth_mm
+
+    gf = load_grasp_file(known_good)
+    depths = []
+    for q, obj, s in list(zip(gf.qpos, gf.objects, gf.scales))[:4]:
+        scene, _ = scene_for("shadow", obj, s)
+        depths.append(end_of_hold_depth_mm(scene, q, SCENEDIFFUSER))
+    assert 0 < max(depths) < MAX_DEPTH_MM, depths
+    soft = end_of_hold_depth_mm(scene, q, ORIGINAL)  # the MJCF's contacts sink far deeper
+    assert soft > 3 * MAX_DEPTH_MM, soft

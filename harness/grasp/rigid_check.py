@@ -24,7 +24,8 @@ After ``SETTLE_S`` it reads the steady depth; then, from that state, it pushes t
 tangentially at 0.9 x the limit 2 mu F along y and along y+z, and at 1.2 x along y, for the
 protocol's whole push time (directions x push_s). It passes when the depth is under
 ``MAX_DEPTH_MM``, the box moves less than ``MAX_SLIP_MM`` below the limit and more than the
-protocol's displacement limit above it.
+protocol's displacement limit above it. ``end_of_hold_depth_mm`` reads the same depth limit in
+the grasp test itself.
 """
 
 from __future__ import annotations
@@ -34,6 +35,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 from scipy.optimize import brentq
+
+import dataclasses
 
 from harness.grasp.protocol import PushProtocol
 
@@ -205,3 +208,20 @@ def preset_load(p: PushProtocol, hand_name: str = "shadow", objects: list[str] |
         widest = float(np.ptp(scene.joint_range, axis=1).max())
         torque = max(torque, min(kp * closing_rad(p, widest), effort))
     return torque / LEVER_M, box_kg, pad_kg
+
+
+def end_of_hold_depth_mm(scene, grasp: np.ndarray, p: PushProtocol) -> float:
+    """The deepest hand-object contact of ``scene`` (a ``GraspScene``) at the end of the hold
+    of ``grasp`` under ``p``: the check's depth limit, read in the test itself (no pushes)."""
+    from harness.grasp.push_test import push_test
+
+    geoms = set(scene.object_geoms.tolist())
+    last = {"mm": 0.0}
+
+    def observe(data: mujoco.MjData, phase: str, _disp) -> None:
+        if phase == "settle":
+            depth = [-c.dist for c in data.contact[:data.ncon] if (c.geom1 in geoms) != (c.geom2 in geoms)]
+            last["mm"] = max(depth, default=0.0) * 1000
+
+    push_test(scene, np.asarray(grasp, float), dataclasses.replace(p, directions=()), observer=observe)
+    return last["mm"]
