@@ -13,6 +13,43 @@ class ResumeMismatch(Exception):
     pass
 
 
+class StoreBusy(ResumeMismatch):
+    """Another live process is writing the same results folder."""
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _claim(lock: Path) -> None:
+    """Make ``lock`` hold this process's pid, unless a live other process holds it."""
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            try:
+                pid = int(lock.read_text().strip() or 0)
+            except (OSError, ValueError):
+                pid = 0
+            if pid == os.getpid():
+                return
+            if pid and _alive(pid):
+                raise StoreBusy(f"{lock.parent} is being written by another run (pid {pid}); "
+                                "wait for it to finish or use another --out directory") from None
+            lock.unlink(missing_ok=True)  # left by a run that was killed
+            continue
+        with os.fdopen(fd, "w") as f:
+            f.write(f"{os.getpid()}\n")
+        return
+    raise StoreBusy(f"{lock.parent}: could not claim {lock.name}")
+
+
 def mean_or_none(xs) -> float | None:
     """The mean of the values that are not None, or None when there are none."""
     xs = [x for x in xs if x is not None]
@@ -27,12 +64,23 @@ class ResultStore:
     """Rows keyed by ``key`` in ``directory/name``, with ``run.json`` guarding resumes.
 
     Rows are flushed one line at a time, so a killed run loses only rows in flight. A
-    torn last line (a kill mid-write) is dropped on load.
+    torn last line (a kill mid-write) is dropped on load. While a store is open its folder's
+    ``.lock`` holds the writer's pid, so a second live run into the same folder stops with
+    ``StoreBusy`` instead of interleaving rows; a killed writer's lock is taken over.
     """
 
     def __init__(self, directory: str | Path, name: str, meta: dict, key: str = "index"):
         self.dir = Path(directory)
         self.dir.mkdir(parents=True, exist_ok=True)
+        self._lock = self.dir / ".lock"
+        _claim(self._lock)
+        try:
+            self._open(name, meta, key)
+        except BaseException:
+            self._release()
+            raise
+
+    def _open(self, name: str, meta: dict, key: str) -> None:
         self.path, self.key = self.dir / name, key
         meta_path = self.dir / "run.json"
         if meta_path.exists():
@@ -84,11 +132,20 @@ class ResultStore:
         with open(tmp, "w", encoding="utf-8") as f:
             f.writelines(_dump(r) + "\n" for r in rows)
         os.replace(tmp, self.path)
+        self._release()
         return rows
 
     def close(self) -> None:
         if not self._fh.closed:
             self._fh.close()
+        self._release()
+
+    def _release(self) -> None:
+        try:
+            if int(self._lock.read_text().strip() or 0) == os.getpid():
+                self._lock.unlink()
+        except (OSError, ValueError):
+            pass
 
 
 def write_json(path: str | Path, obj) -> None:

@@ -1,4 +1,5 @@
 import json
+import os
 import subprocess
 import sys
 import time
@@ -234,3 +235,22 @@ def test_broken_finger_coupling_is_measured_not_rejected(known_good):
         j1, j0 = 9 + names.index(f"robot0:{f}J1"), 9 + names.index(f"robot0:{f}J0")
         q[j0] = min(q[j1] * 0.00805 / 0.00705, 1.5707)
     assert push_test(scene, q, P)["coupling_rad"] < 0.15  # within the tendon, up to the J0 limit
+
+
+def test_a_second_live_run_into_the_same_folder_is_stopped_and_a_killed_ones_lock_taken_over(tmp_path):
+    from harness.results import ResultStore, StoreBusy
+
+    out = tmp_path / "store"
+    out.mkdir()
+    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    try:
+        (out / ".lock").write_text(f"{live.pid}\n")
+        with pytest.raises(StoreBusy, match="another run"):
+            ResultStore(out, "rows.jsonl", {"a": 1})
+    finally:
+        live.kill()
+        live.wait()
+    store = ResultStore(out, "rows.jsonl", {"a": 1})  # the writer is dead: its lock is taken over
+    store.append({"index": 0})
+    assert (out / ".lock").read_text().strip() == str(os.getpid())
+    assert store.finalize() == [{"index": 0}] and not (out / ".lock").exists()
