@@ -40,8 +40,8 @@ def _claim(lock: Path) -> None:
             if pid == os.getpid():
                 return
             if pid and _alive(pid):
-                raise StoreBusy(f"{lock.parent} is being written by another run (pid {pid}); "
-                                "wait for it to finish or use another --out directory") from None
+                raise StoreBusy(f"{lock.parent} is being written by another run (pid {pid}); wait for it, "
+                                f"use another --out directory, or delete {lock} if no run is") from None
             lock.unlink(missing_ok=True)  # left by a run that was killed
             continue
         with os.fdopen(fd, "w") as f:
