@@ -29,6 +29,8 @@ Results directory
     ``summary.json``  derived only from the rows.
     ``run.json``      what produced the rows (input hash, hand, protocol); a rerun
                       into the same directory resumes only when it matches.
+    ``.lock``         locked while a run writes the directory (it names the writer's
+                      pid); a second writer is refused.
 """
 
 from __future__ import annotations

@@ -6,6 +6,11 @@ import json
 import os
 from pathlib import Path
 
+try:
+    import fcntl
+except ImportError:  # not POSIX: no folder lock
+    fcntl = None
+
 import numpy as np
 
 
@@ -14,40 +19,7 @@ class ResumeMismatch(Exception):
 
 
 class StoreBusy(ResumeMismatch):
-    """Another live process is writing the same results folder."""
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
-def _claim(lock: Path) -> None:
-    """Make ``lock`` hold this process's pid, unless a live other process holds it."""
-    for _ in range(2):
-        try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-        except FileExistsError:
-            try:
-                pid = int(lock.read_text().strip() or 0)
-            except (OSError, ValueError):
-                pid = 0
-            if pid == os.getpid():
-                return
-            if pid and _alive(pid):
-                raise StoreBusy(f"{lock.parent} is being written by another run (pid {pid}); wait for it, "
-                                f"use another --out directory, or delete {lock} if no run is") from None
-            lock.unlink(missing_ok=True)  # left by a run that was killed
-            continue
-        with os.fdopen(fd, "w") as f:
-            f.write(f"{os.getpid()}\n")
-        return
-    raise StoreBusy(f"{lock.parent}: could not claim {lock.name}")
+    """Another open store (in this or another process) is writing the same results folder."""
 
 
 def mean_or_none(xs) -> float | None:
@@ -64,21 +36,45 @@ class ResultStore:
     """Rows keyed by ``key`` in ``directory/name``, with ``run.json`` guarding resumes.
 
     Rows are flushed one line at a time, so a killed run loses only rows in flight. A
-    torn last line (a kill mid-write) is dropped on load. While a store is open its folder's
-    ``.lock`` holds the writer's pid, so a second live run into the same folder stops with
-    ``StoreBusy`` instead of interleaving rows; a killed writer's lock is taken over.
+    torn last line (a kill mid-write) is dropped on load. While a store is open it holds an
+    exclusive ``flock`` on its folder's ``.lock`` (which also names the writer's pid), so a
+    second store on the same folder, in this process or another, stops with ``StoreBusy``
+    instead of interleaving rows; the kernel releases the lock when the writer closes the
+    store or dies. Use it as a context manager, or call ``close`` when done.
     """
 
     def __init__(self, directory: str | Path, name: str, meta: dict, key: str = "index"):
         self.dir = Path(directory)
         self.dir.mkdir(parents=True, exist_ok=True)
-        self._lock = self.dir / ".lock"
-        _claim(self._lock)
+        self._fh = None
+        self._lock_fd = self._lock()
         try:
             self._open(name, meta, key)
         except BaseException:
-            self._release()
+            self.close()
             raise
+
+    def _lock(self) -> int | None:
+        if fcntl is None:
+            return None
+        lock = self.dir / ".lock"
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.read(fd, 32).decode(errors="replace").strip() or "?"
+            os.close(fd)
+            raise StoreBusy(f"{self.dir} is being written by another run (pid {holder}); wait for it or use "
+                            "another --out directory") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        return fd
+
+    def __enter__(self) -> "ResultStore":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
     def _open(self, name: str, meta: dict, key: str) -> None:
         self.path, self.key = self.dir / name, key
@@ -132,20 +128,15 @@ class ResultStore:
         with open(tmp, "w", encoding="utf-8") as f:
             f.writelines(_dump(r) + "\n" for r in rows)
         os.replace(tmp, self.path)
-        self._release()
         return rows
 
     def close(self) -> None:
-        if not self._fh.closed:
+        """Close the file and release the folder's lock (after the caller's last output)."""
+        if self._fh is not None and not self._fh.closed:
             self._fh.close()
-        self._release()
-
-    def _release(self) -> None:
-        try:
-            if int(self._lock.read_text().strip() or 0) == os.getpid():
-                self._lock.unlink()
-        except (OSError, ValueError):
-            pass
+        if self._lock_fd is not None:
+            os.close(self._lock_fd)
+            self._lock_fd = None
 
 
 def write_json(path: str | Path, obj) -> None:

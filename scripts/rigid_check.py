@@ -5,9 +5,10 @@
    (the MJCF's contacts at the original's 2 ms step). It admits the contact model.
 2. The step: the same 1 mm depth limit in the test itself. For each step (2, 1, 0.5 ms, the
    time constant two steps), the depth of the deepest hand-object contact at the end of the
-   hold, over the good set (the data engine's grasps on the test objects; ``--grasps``). The
-   preset takes the largest step at which every grasp stays under 1 mm. Only depths are read,
-   no verdict.
+   hold, over the good set (the data engine's grasps on the test objects; ``--grasps``), and
+   the grasps with no contact left (the object is gone). The preset takes the largest step at
+   which no grasp's contact reaches 1 mm. Only depths are read, no verdict. A last row shows
+   issue 20's command (the hand alone stiffened, at 2 ms) for comparison.
 
     python scripts/rigid_check.py [--grasps FILE] [--workers 2] [--no-steps]
 """
@@ -22,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from harness.contract import InputError, load_grasp_file
-from harness.grasp.protocol import PRESETS, PushProtocol
+from harness.grasp.protocol import PRESETS, RIGID_SOLIMP, PushProtocol
 from harness.grasp.rigid_check import MAX_DEPTH_MM, end_of_hold_depth_mm, pad_check, preset_load
 
 CONTACT_FIELDS = ("hand_solref", "hand_solimp", "object_solref", "object_solimp", "timestep", "cone",
@@ -57,19 +58,29 @@ def hold_depth_mm(args) -> float:
     return end_of_hold_depth_mm(scene, np.asarray(q), PushProtocol.from_dict(proto))
 
 
+ISSUE_COMMAND = dict(hand_solref=(0.002, 1.0), hand_solimp=RIGID_SOLIMP, object_solref=None, object_solimp=None,
+                     timestep=0.002, cone="elliptic", noslip_iterations=10, impratio=10.0)
+
+
 def steps_table(grasps: Path, workers: int) -> None:
     from harness.parallel import worker_pool
 
     gf = load_grasp_file(grasps)
-    print(f"\n| step (ms) | τ (ms) | end-of-hold depth, median (mm) | 90th percentile | max | grasps over {MAX_DEPTH_MM} mm |")
-    print("|---|---|---|---|---|---|")
+    print(f"\n| contacts | step (ms) | τ (ms) | end-of-hold depth, median (mm) | 90th percentile | max "
+          f"| grasps over {MAX_DEPTH_MM} mm | grasps with no contact |")
+    print("|---|---|---|---|---|---|---|---|")
+    sd = PRESETS["scenediffuser"]
+    runs = [("the preset's", step, at_step(sd, step)) for step in STEPS_S]
+    runs.append(("hand only, the MJCF's on the object (issue 20's command)", 0.002,
+                 dataclasses.replace(sd, **ISSUE_COMMAND)))
     with worker_pool(workers) as pool:
-        for step in STEPS_S:
-            proto = at_step(PRESETS["scenediffuser"], step).to_dict()
+        for label, step, p in runs:
+            proto = p.to_dict()
             tasks = [(o, s, q.tolist(), proto) for q, o, s in zip(gf.qpos, gf.objects, gf.scales)]
             e = np.array(pool.map(hold_depth_mm, tasks))
-            print(f"| {step * 1000:g} | {2 * step * 1000:g} | {np.median(e):.3f} | {np.percentile(e, 90):.3f} "
-                  f"| {e.max():.3f} | {(e >= MAX_DEPTH_MM).sum()} of {len(e)} |", flush=True)
+            tau = max(p.hand_solref[0], 2 * step) * 1000
+            print(f"| {label} | {step * 1000:g} | {tau:g} | {np.median(e):.3f} | {np.percentile(e, 90):.3f} "
+                  f"| {e.max():.3f} | {(e >= MAX_DEPTH_MM).sum()} of {len(e)} | {(e == 0).sum()} |", flush=True)
 
 
 def main() -> None:

@@ -237,20 +237,41 @@ def test_broken_finger_coupling_is_measured_not_rejected(known_good):
     assert push_test(scene, q, P)["coupling_rad"] < 0.15  # within the tendon, up to the J0 limit
 
 
-def test_a_second_live_run_into_the_same_folder_is_stopped_and_a_killed_ones_lock_taken_over(tmp_path):
+def test_a_second_writer_of_a_results_folder_is_stopped_until_the_first_closes(tmp_path):
     from harness.results import ResultStore, StoreBusy
 
     out = tmp_path / "store"
-    out.mkdir()
-    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    holder = subprocess.Popen([sys.executable, "-c", (
+        "import sys, time; from harness.results import ResultStore; "
+        f"s = ResultStore({str(out)!r}, 'rows.jsonl', {{'a': 1}}); print('open', flush=True); time.sleep(60)")],
+        stdout=subprocess.PIPE, text=True)
     try:
-        (out / ".lock").write_text(f"{live.pid}\n")
-        with pytest.raises(StoreBusy, match="another run"):
+        assert holder.stdout.readline().strip() == "open"
+        with pytest.raises(StoreBusy, match=f"pid {holder.pid}"):
             ResultStore(out, "rows.jsonl", {"a": 1})
     finally:
-        live.kill()
-        live.wait()
-    store = ResultStore(out, "rows.jsonl", {"a": 1})  # the writer is dead: its lock is taken over
-    store.append({"index": 0})
-    assert (out / ".lock").read_text().strip() == str(os.getpid())
-    assert store.finalize() == [{"index": 0}] and not (out / ".lock").exists()
+        holder.kill()
+        holder.wait()
+    with ResultStore(out, "rows.jsonl", {"a": 1}) as store:  # killed: the kernel dropped its lock
+        store.append({"index": 0})
+        with pytest.raises(StoreBusy):  # a second store in this process too
+            ResultStore(out, "rows.jsonl", {"a": 1})
+        assert store.finalize() == [{"index": 0}]
+    with pytest.raises(ResumeMismatch):  # closed after an error: the lock is free again
+        ResultStore(out, "rows.jsonl", {"a": 2})
+    ResultStore(out, "rows.jsonl", {"a": 1}).close()
+
+
+def test_a_run_that_fails_midway_releases_its_folder(known_good, tmp_path, monkeypatch):
+    import harness.grasp.evaluate as ev
+
+    def broken(_args):
+        raise RuntimeError("worker broke")
+
+    monkeypatch.setattr(ev, "_task", broken)
+    with pytest.raises(RuntimeError):
+        evaluate_file(known_good, tmp_path / "r", P, workers=1, progress=False)
+    monkeypatch.undo()
+    r = subprocess.run([sys.executable, "-m", "harness.cli", "grasp-eval", str(known_good), "--out", str(tmp_path / "r"),
+                        "--quiet"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr

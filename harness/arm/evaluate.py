@@ -185,45 +185,46 @@ def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Pa
             "problems_per_scene": problems_per_scene, **({"max_scenes": max_scenes} if max_scenes else {}),
             "config": config.to_dict()}
     store = ResultStore(out, "plans.jsonl", meta)
-    todo = [t for t in tasks if f"{t[1]:04d}/{t[2]:03d}" not in store]
-    with tqdm(total=len(tasks), initial=len(tasks) - len(todo), desc=f"plan-eval {planner}", unit="episode",
-              disable=not progress, file=sys.stderr) as bar:
-        if per_scene_seed and todo:
-            # A scene is replanned whole, from its seed, so a resumed run's rows equal an
-            # uninterrupted run's; rows already stored are kept.
-            unfinished = {t[1] for t in todo}
-            groups: dict[int, list[int]] = {}
-            for t in tasks:
-                if t[1] in unfinished:
-                    groups.setdefault(t[1], []).append(t[2])
-            scene_tasks = [(str(root), sid, ks, spec, config.to_dict()) for sid, ks in groups.items()]
-            with worker_pool(max(1, workers), maxtasksperchild=1, preload=["harness.arm.evaluate"],
-                             backend=backend) as pool:
-                for rows_of_scene in pool.imap_unordered(_scene_task, scene_tasks):
-                    new = [r for r in rows_of_scene if r["index"] not in store]
-                    for r in new:
-                        store.append(r)
-                    bar.update(len(new))
-        elif backend.is_local and workers <= 1:
-            results = map(_episode_task, todo)
-            for r in results:
-                store.append(r)
-                bar.update(1)
-        else:
-            # Whole scenes (in chunks) per task, so a worker compiles each of its scenes once.
-            scene_tasks = _scene_chunks(todo, str(root), spec, config.to_dict())
-            with worker_pool(workers, preload=["harness.arm.evaluate"], backend=backend) as pool:
-                for rows_of_chunk in pool.imap_unordered(_scene_rows, scene_tasks):
-                    for r in rows_of_chunk:
-                        store.append(r)
-                    bar.update(len(rows_of_chunk))
-    rows = store.finalize()
-    for r in rows:
-        if r["status"] == "invalid":
-            print(f"episode {r['index']}: {r['error']}", file=sys.stderr)
-    summary = summarize(rows, config)
-    summary.update(config=config.to_dict(), planner=planner, split=split, scenes=str(root))
-    if options:
-        summary["planner_options"] = options
-    write_json(Path(out) / "summary.json", summary)
-    return summary
+    with store:  # released after the last output, or on any error
+        todo = [t for t in tasks if f"{t[1]:04d}/{t[2]:03d}" not in store]
+        with tqdm(total=len(tasks), initial=len(tasks) - len(todo), desc=f"plan-eval {planner}", unit="episode",
+                  disable=not progress, file=sys.stderr) as bar:
+            if per_scene_seed and todo:
+                # A scene is replanned whole, from its seed, so a resumed run's rows equal an
+                # uninterrupted run's; rows already stored are kept.
+                unfinished = {t[1] for t in todo}
+                groups: dict[int, list[int]] = {}
+                for t in tasks:
+                    if t[1] in unfinished:
+                        groups.setdefault(t[1], []).append(t[2])
+                scene_tasks = [(str(root), sid, ks, spec, config.to_dict()) for sid, ks in groups.items()]
+                with worker_pool(max(1, workers), maxtasksperchild=1, preload=["harness.arm.evaluate"],
+                                 backend=backend) as pool:
+                    for rows_of_scene in pool.imap_unordered(_scene_task, scene_tasks):
+                        new = [r for r in rows_of_scene if r["index"] not in store]
+                        for r in new:
+                            store.append(r)
+                        bar.update(len(new))
+            elif backend.is_local and workers <= 1:
+                results = map(_episode_task, todo)
+                for r in results:
+                    store.append(r)
+                    bar.update(1)
+            else:
+                # Whole scenes (in chunks) per task, so a worker compiles each of its scenes once.
+                scene_tasks = _scene_chunks(todo, str(root), spec, config.to_dict())
+                with worker_pool(workers, preload=["harness.arm.evaluate"], backend=backend) as pool:
+                    for rows_of_chunk in pool.imap_unordered(_scene_rows, scene_tasks):
+                        for r in rows_of_chunk:
+                            store.append(r)
+                        bar.update(len(rows_of_chunk))
+        rows = store.finalize()
+        for r in rows:
+            if r["status"] == "invalid":
+                print(f"episode {r['index']}: {r['error']}", file=sys.stderr)
+        summary = summarize(rows, config)
+        summary.update(config=config.to_dict(), planner=planner, split=split, scenes=str(root))
+        if options:
+            summary["planner_options"] = options
+        write_json(Path(out) / "summary.json", summary)
+        return summary

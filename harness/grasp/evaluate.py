@@ -129,76 +129,78 @@ def evaluate_file(
             "stats_sha256": hashlib.sha256(np.concatenate([st["mean"], st["std"]]).tobytes()).hexdigest()
             if st else None}
     store = ResultStore(out, "grasps.jsonl", meta)
-    proto = protocol.to_dict()
-    pending: list[tuple[int, str | None]] = []  # (row, why it is invalid before any simulation)
-    for i, (q, obj, scale) in enumerate(zip(gf.qpos, gf.objects, gf.scales)):
-        if i in store:
-            continue
-        err = f"import: {gf.import_errors[i]}" if gf.import_errors and gf.import_errors[i] else None
-        err = err or validate_grasp(spec, q)
-        if err is None and is_mesh[obj] and not (np.isfinite(scale) and scale > 0):
-            err = f"object_scale {scale!r} of mesh {obj!r} must be a finite number > 0"
-        if err is None and not is_mesh[obj]:
-            try:
-                resolve_object(obj)
-            except ValueError as e:
-                err = str(e)
-        pending.append((i, err))
-    to_load = sorted({gf.objects[i] for i, err in pending if err is None and is_mesh[gf.objects[i]]})
+    with store:  # released after the last output, or on any error
+        proto = protocol.to_dict()
+        pending: list[tuple[int, str | None]] = []  # (row, why it is invalid before any simulation)
+        for i, (q, obj, scale) in enumerate(zip(gf.qpos, gf.objects, gf.scales)):
+            if i in store:
+                continue
+            err = f"import: {gf.import_errors[i]}" if gf.import_errors and gf.import_errors[i] else None
+            err = err or validate_grasp(spec, q)
+            if err is None and is_mesh[obj] and not (np.isfinite(scale) and scale > 0):
+                err = f"object_scale {scale!r} of mesh {obj!r} must be a finite number > 0"
+            if err is None and not is_mesh[obj]:
+                try:
+                    resolve_object(obj)
+                except ValueError as e:
+                    err = str(e)
+            pending.append((i, err))
+        to_load = sorted({gf.objects[i] for i, err in pending if err is None and is_mesh[gf.objects[i]]})
 
-    def clamped_rad(i: int) -> float | None:
-        return round(gf.clamped_rad[i], 6) if gf.clamped_rad is not None else None
+        def clamped_rad(i: int) -> float | None:
+            return round(gf.clamped_rad[i], 6) if gf.clamped_rad is not None else None
 
-    def record(row: dict) -> None:
-        i = row["index"]
-        q = gf.qpos[i]
-        row["object"] = gf.objects[i]
-        row["joints"] = [round(float(x), 6) for x in q[9:]]
-        row["sigma_level"] = round(sigma_level(q[9:], st["mean"], st["std"]), 6) if st else None
-        row["clamped_rad"] = clamped_rad(i)
-        if row["status"] == "invalid":
-            print(f"row {i}: {row['error']}", file=sys.stderr)
-        store.append(row)
+        def record(row: dict) -> None:
+            i = row["index"]
+            q = gf.qpos[i]
+            row["object"] = gf.objects[i]
+            row["joints"] = [round(float(x), 6) for x in q[9:]]
+            row["sigma_level"] = round(sigma_level(q[9:], st["mean"], st["std"]), 6) if st else None
+            row["clamped_rad"] = clamped_rad(i)
+            if row["status"] == "invalid":
+                print(f"row {i}: {row['error']}", file=sys.stderr)
+            store.append(row)
 
-    def reject(i: int, err: str) -> None:
-        print(f"row {i}: {err}", file=sys.stderr)
-        store.append({"index": i, "object": gf.objects[i], "status": "invalid", "error": err, "penetration_mm": None,
-                      "displacement_mm": {}, "joints": None, "clamped_rad": clamped_rad(i)})
+        def reject(i: int, err: str) -> None:
+            print(f"row {i}: {err}", file=sys.stderr)
+            store.append({"index": i, "object": gf.objects[i], "status": "invalid", "error": err,
+                          "penetration_mm": None, "displacement_mm": {}, "joints": None,
+                          "clamped_rad": clamped_rad(i)})
 
-    with ExitStack() as stack:
-        pool = None
+        with ExitStack() as stack:
+            pool = None
 
-        def run(fn, inputs: list):
-            """``fn`` over ``inputs`` in the workers (here for one worker), results as they finish."""
-            nonlocal pool
-            if backend.is_local and (workers <= 1 or len(inputs) <= 1):
-                return map(fn, inputs)
-            if pool is None:
-                pool = stack.enter_context(worker_pool(workers, backend=backend))
-            return pool.imap_unordered(fn, inputs, chunksize=1)
+            def run(fn, inputs: list):
+                """``fn`` over ``inputs`` in the workers (here for one worker), results as they finish."""
+                nonlocal pool
+                if backend.is_local and (workers <= 1 or len(inputs) <= 1):
+                    return map(fn, inputs)
+                if pool is None:
+                    pool = stack.enter_context(worker_pool(workers, backend=backend))
+                return pool.imap_unordered(fn, inputs, chunksize=1)
 
-        mesh_err: dict[str, str | None] = {}
-        with tqdm(total=len(to_load), desc="meshes", disable=not progress or not to_load, unit="mesh",
-                  file=sys.stderr) as bar:
-            for ref, err in run(_load_mesh, to_load):
-                mesh_err[ref] = err
-                bar.update(1)
-        todo = []
-        for i, err in pending:
-            err = err or mesh_err.get(gf.objects[i])
-            if err is not None:
-                reject(i, err)
-            else:
-                todo.append((i, hand_name, gf.objects[i], gf.scales[i], gf.qpos[i].tolist(), proto))
-        todo.sort(key=lambda t: (t[2], t[3], t[0]))  # object locality: one compile per object per worker
-        with tqdm(total=len(gf.qpos), initial=len(gf.qpos) - len(todo), desc="grasp-eval",
-                  disable=not progress, unit="grasp", file=sys.stderr) as bar:
-            for row in run(_task, todo):
-                record(row)
-                bar.update(1)
-    rows = store.finalize()
-    summary = summarize(rows, has_stats=st is not None, max_penetration_mm=protocol.max_penetration_mm)
-    summary.update(protocol=protocol.to_dict(), hand=hand_name, input=str(grasps),
-                   stats=st["path"] if st else None)
-    write_json(Path(out) / "summary.json", summary)
-    return summary
+            mesh_err: dict[str, str | None] = {}
+            with tqdm(total=len(to_load), desc="meshes", disable=not progress or not to_load, unit="mesh",
+                      file=sys.stderr) as bar:
+                for ref, err in run(_load_mesh, to_load):
+                    mesh_err[ref] = err
+                    bar.update(1)
+            todo = []
+            for i, err in pending:
+                err = err or mesh_err.get(gf.objects[i])
+                if err is not None:
+                    reject(i, err)
+                else:
+                    todo.append((i, hand_name, gf.objects[i], gf.scales[i], gf.qpos[i].tolist(), proto))
+            todo.sort(key=lambda t: (t[2], t[3], t[0]))  # object locality: one compile per object per worker
+            with tqdm(total=len(gf.qpos), initial=len(gf.qpos) - len(todo), desc="grasp-eval",
+                      disable=not progress, unit="grasp", file=sys.stderr) as bar:
+                for row in run(_task, todo):
+                    record(row)
+                    bar.update(1)
+        rows = store.finalize()
+        summary = summarize(rows, has_stats=st is not None, max_penetration_mm=protocol.max_penetration_mm)
+        summary.update(protocol=protocol.to_dict(), hand=hand_name, input=str(grasps),
+                       stats=st["path"] if st else None)
+        write_json(Path(out) / "summary.json", summary)
+        return summary

@@ -220,50 +220,51 @@ def synthesize(
         meta["mesh_sha256"] = meshes
         meta["mesh_decomposition"] = "once per file, then scaled"  # before 2026-12-17: CoACD at each scale
     store = ResultStore(out.with_name(out.name + ".parts"), "objects.jsonl", meta, key="object")
-    index = {n: i for i, n in enumerate(builtin_objects())}
-    skipped: dict[str, str] = {}
-    todo = []
-    for o in objects:
-        if o in store:
-            continue
-        try:
-            resolve_object(o, object_scale)  # a mesh is read and split here, once, into the cache
-        except ValueError as e:
-            skipped[o] = " ".join(str(e).split())
-            print(f"grasp-synth: skipping {o}: {skipped[o]}", file=sys.stderr)
-            continue
-        todo.append((o, _object_seed(o, object_scale, index), object_scale if is_mesh_ref(o) else 1.0, hand,
-                     n_per_object, seed, protocol.to_dict(), dataclasses.asdict(config)))
-    t0 = time.perf_counter()
-    with tqdm(total=len(objects), initial=len(objects) - len(todo), desc="grasp-synth",
-              unit="object", disable=not progress, file=sys.stderr) as bar:
-        in_process = backend.is_local and workers <= 1
-        with nullcontext() if in_process else worker_pool(workers, backend=backend) as pool:
-            for r in map(_synth_task, todo) if in_process else pool.imap_unordered(_synth_task, todo):
-                if r.get("error"):
-                    skipped[r["object"]] = r["error"]
-                    print(f"grasp-synth: skipping {r['object']}: {r['error']}", file=sys.stderr)
-                else:
-                    store.append(r)
-                bar.update(1)
-    rows = store.finalize()
-    qpos = [q for r in rows for q in r["qpos"]]
-    names = [r["object"] for r in rows for _ in r["qpos"]]
-    arr = np.asarray(qpos, float).reshape(-1, spec.dim)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.stem + ".tmp.npz")
-    scales = np.asarray([object_scale if is_mesh_ref(n) else 1.0 for n in names], float)
-    extra = {"object_scale": scales} if object_scale != 1.0 else {}
-    np.savez(tmp, qpos=arr, object=np.asarray(names, dtype=str), hand=np.asarray(hand), **extra)
-    tmp.replace(out)
-    joints = arr[:, 9:]
-    stats = {
-        "hand": hand, "joint_names": list(spec.joint_names), "n": int(len(arr)),
-        "mean": joints.mean(axis=0).tolist() if len(arr) else [0.0] * spec.n_joints,
-        "std": joints.std(axis=0).tolist() if len(arr) else [0.0] * spec.n_joints,
-        "source": str(out),
-    }
-    write_json(stats_path_for(out), stats)
+    with store:  # released after the last output, or on any error
+        index = {n: i for i, n in enumerate(builtin_objects())}
+        skipped: dict[str, str] = {}
+        todo = []
+        for o in objects:
+            if o in store:
+                continue
+            try:
+                resolve_object(o, object_scale)  # a mesh is read and split here, once, into the cache
+            except ValueError as e:
+                skipped[o] = " ".join(str(e).split())
+                print(f"grasp-synth: skipping {o}: {skipped[o]}", file=sys.stderr)
+                continue
+            todo.append((o, _object_seed(o, object_scale, index), object_scale if is_mesh_ref(o) else 1.0, hand,
+                         n_per_object, seed, protocol.to_dict(), dataclasses.asdict(config)))
+        t0 = time.perf_counter()
+        with tqdm(total=len(objects), initial=len(objects) - len(todo), desc="grasp-synth",
+                  unit="object", disable=not progress, file=sys.stderr) as bar:
+            in_process = backend.is_local and workers <= 1
+            with nullcontext() if in_process else worker_pool(workers, backend=backend) as pool:
+                for r in map(_synth_task, todo) if in_process else pool.imap_unordered(_synth_task, todo):
+                    if r.get("error"):
+                        skipped[r["object"]] = r["error"]
+                        print(f"grasp-synth: skipping {r['object']}: {r['error']}", file=sys.stderr)
+                    else:
+                        store.append(r)
+                    bar.update(1)
+        rows = store.finalize()
+        qpos = [q for r in rows for q in r["qpos"]]
+        names = [r["object"] for r in rows for _ in r["qpos"]]
+        arr = np.asarray(qpos, float).reshape(-1, spec.dim)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_name(out.stem + ".tmp.npz")
+        scales = np.asarray([object_scale if is_mesh_ref(n) else 1.0 for n in names], float)
+        extra = {"object_scale": scales} if object_scale != 1.0 else {}
+        np.savez(tmp, qpos=arr, object=np.asarray(names, dtype=str), hand=np.asarray(hand), **extra)
+        tmp.replace(out)
+        joints = arr[:, 9:]
+        stats = {
+            "hand": hand, "joint_names": list(spec.joint_names), "n": int(len(arr)),
+            "mean": joints.mean(axis=0).tolist() if len(arr) else [0.0] * spec.n_joints,
+            "std": joints.std(axis=0).tolist() if len(arr) else [0.0] * spec.n_joints,
+            "source": str(out),
+        }
+        write_json(stats_path_for(out), stats)
     counts: dict[str, int] = {}
     for r in rows:
         for k, v in r["counts"].items():
