@@ -80,3 +80,25 @@ def test_the_shipped_guided_step_lowers_the_penetration_of_penetrating_grasps(kn
             assert guide.phi(x + shift, t).item() < before
             lowered += 1
     assert lowered >= 2  # the closed fingers do penetrate
+
+
+def test_the_shipped_diffusion_model_beats_its_architecture_with_random_weights(tmp_path):
+    """A broken or untrained checkpoint keeps shapes, limits and determinism (the output map
+    guarantees them), so only scoring tells: 2 test objects x 8 grasps under strict."""
+    from harness.grasp.evaluate import evaluate_file
+    from harness.grasp.protocol import get_protocol
+    from policies.generate import write_grasps
+
+    rates = {}
+    for label in ("shipped", "random"):
+        gen = DiffusionGenerator(default_checkpoint("diffusion"), **settings("diffusion"))
+        if label == "random":
+            torch.manual_seed(0)
+            for m in gen.model.modules():
+                if hasattr(m, "reset_parameters"):
+                    m.reset_parameters()
+        path = write_grasps(gen, ["box_04", "sphere_05"], 8, tmp_path / f"{label}.npz", seed=0)["out"]
+        s = evaluate_file(path, tmp_path / f"ev_{label}", get_protocol("strict"), workers=1, progress=False)
+        assert s["n_grasps"] == 16 and s["n_invalid"] == 0
+        rates[label] = s["success_rate"]
+    assert rates["shipped"] - rates["random"] >= 0.30, rates
