@@ -152,7 +152,7 @@ def cmd_grasp_gen(args) -> int:
             ckpt = args.checkpoint or default_checkpoint(args.generator)
             if args.generator == "diffusion":
                 kw = settings("diffusion")  # the tuned guidance; the flags given override it
-                for flag in ("guidance", "attraction", "self_penetration"):
+                for flag in ("guidance", "attraction", "self_penetration", "penetration"):
                     if getattr(args, flag) is not None:
                         kw[flag] = getattr(args, flag)
                 gen = DiffusionGenerator(ckpt, ddim_steps=args.steps if args.ddim else None, **kw)
@@ -380,6 +380,9 @@ def build_parser() -> argparse.ArgumentParser:
     gg.add_argument("--self-penetration", type=float, default=None,
                     help="diffusion, guided: weight of the hand self-penetration term (not in the paper; "
                          "default: the shipped setting)")
+    gg.add_argument("--penetration", choices=["exact", "cloud"], default=None,
+                    help="diffusion, guided: measure the hand's penetration in the object's convex parts (exact, the "
+                         "shipped setting) or in its point cloud with normals, the observation alone (cloud)")
     gg.add_argument("--tta-steps", type=int, default=0,
                     help="cvae: test-time adaptation steps on the penetration cost (0: the plain cVAE)")
     gg.add_argument("--train", default=None, help="copy: the training grasp file to copy from")

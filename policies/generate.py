@@ -9,7 +9,10 @@ posterior variance, the gradient's norm clipped per sample at ``clip``) or the a
 the finger joints only (``dims="fingers"``: not the root pose, not the joints that move the
 palm); ``guidance=0`` samples the model alone. ``attraction`` and ``self_penetration`` add
 those terms to phi with their weights (not in the paper). The cost reads ``guide_points``
-samples of the hand's surface (the benchmark's metric reads 3,200).
+samples of the hand's surface (the benchmark's metric reads 3,200). ``penetration="exact"``
+(the shipped setting) measures their depth in the object's convex parts, the metric's own
+geometry; ``penetration="cloud"`` in the object's point cloud with normals, the observation
+a policy is given (``CloudPenetrationCost``).
 
 ``write_grasps`` seeds the k-th object of its list with (seed, k): a run repeats row for row,
 and an object's grasps depend on its place in the list, not on the other objects' samples.
@@ -32,12 +35,13 @@ from harness.api import hand_description, resolve_object
 from policies import checkpoint
 from policies.data import asset_cloud
 from policies.diffusion import Guidance
-from policies.guidance import GraspCost, PenetrationCost, SelfPenetration, SurfaceAttraction
+from policies.guidance import CloudPenetrationCost, GraspCost, PenetrationCost, SelfPenetration, SurfaceAttraction
 from policies.kinematics import HandKinematics
 from policies.train import KIND, build
 
 
 GUIDED_DIMS = ("all", "fingers")
+PENETRATION = ("exact", "cloud")  # phi_o from the object's parts, or from the observed cloud alone
 
 
 def finger_joints(desc) -> np.ndarray:
@@ -55,7 +59,7 @@ class DiffusionGenerator:
     def __init__(self, ckpt: str, guidance: float = 0.0, ddim_steps: int | None = None, clip: float | None = 1.0,
                  window: tuple[int, int] = (0, 10**9), hand: str | None = None, attraction: float = 0.0,
                  self_penetration: float = 0.0, guide_points: int = 1024, form: str = "variance",
-                 dims: str = "all"):
+                 dims: str = "all", penetration: str = "exact"):
         ck = checkpoint.load(ckpt, KIND, hand)
         self.model, self.hand = build(ck), ck["hand"]
         self.guidance, self.ddim_steps, self.clip, self.window = guidance, ddim_steps, clip, window
@@ -63,17 +67,22 @@ class DiffusionGenerator:
         if dims not in GUIDED_DIMS:
             raise ValueError(f"guided dims {dims!r}: use {' or '.join(GUIDED_DIMS)}")
         self.dims = dims
+        if penetration not in PENETRATION:
+            raise ValueError(f"guidance penetration {penetration!r}: use {' or '.join(PENETRATION)}")
+        self.penetration = penetration
         self.fk = HandKinematics(hand_description(self.hand, guide_points)) if guidance > 0 else None
         self._self = SelfPenetration(self.fk) if guidance > 0 and self_penetration > 0 else None
         self.source = {"checkpoint": str(ckpt), "guidance": guidance, "ddim_steps": ddim_steps, "window": list(window),
                        "attraction": attraction, "self_penetration": self_penetration,
-                       "guide_points": guide_points, "form": form, "clip": clip, "dims": dims}
+                       "guide_points": guide_points, "form": form, "clip": clip, "dims": dims,
+                       "penetration": penetration}
 
     def _guidance(self, obj, cloud: torch.Tensor) -> Guidance | None:
         if self.guidance <= 0:
             return None
         attract = SurfaceAttraction(cloud, self.fk) if self.attraction > 0 else None
-        cost = GraspCost(PenetrationCost(obj, self.fk), attract, self.attraction, self._self, self.self_penetration)
+        pen = PenetrationCost(obj, self.fk) if self.penetration == "exact" else CloudPenetrationCost(cloud, self.fk)
+        cost = GraspCost(pen, attract, self.attraction, self._self, self.self_penetration)
         m = self.model
 
         def phi(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:

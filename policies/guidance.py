@@ -11,7 +11,10 @@
 ``SelfPenetration`` (not in the paper; DexGrasp Anything found it helps) how deep the hand's
     capsules of different fingers overlap: each capsule's axis sampled at k points,
     sum over capsule pairs on different fingers of max(0, r_a + r_b - min_ij |a_i - b_j|).
-``GraspCost`` a weighted sum of the three, the phi that guided sampling minimises.
+``CloudPenetrationCost`` phi_o from the observation alone: sum_i max(0, depth_i) with each
+    hand point's depth under an oriented point cloud (``CloudDepth``). It reads the cloud a
+    policy is given, never the object's parts.
+``GraspCost`` a weighted sum of the terms, the phi that guided sampling minimises.
 
 Each maps grasps (B, D) in the object frame to costs (B,), differentiably.
 """
@@ -66,6 +69,40 @@ class PenetrationCost(torch.nn.Module):
     def __init__(self, obj: ObjectAsset, fk: HandKinematics):
         super().__init__()
         self.depth, self.fk = ObjectDepth(obj, fk.dtype), fk
+
+    def forward(self, grasps: torch.Tensor) -> torch.Tensor:
+        pts, _ = self.fk.surface(grasps)
+        return torch.relu(self.depth(pts)).sum(-1)
+
+
+class CloudDepth(torch.nn.Module):
+    """The signed depth (> 0 inside) of points (B, P, 3) under an oriented cloud (N, 6) of
+    surface points c_j and outward normals n_j: min over the k nearest c_j of (c_j - p) . n_j,
+    the depth below the nearest of their tangent planes. Inside a convex region every nearby
+    plane lies above p and the smallest gap is the exact depth (up to the cloud's spacing);
+    outside, some nearby plane lies below p and the value is negative, also beside edges.
+    The neighbours are found on the detached points (a k-d tree); the value is differentiable
+    in p."""
+
+    def __init__(self, cloud: torch.Tensor, k: int = 16, dtype: torch.dtype = torch.float64):
+        from scipy.spatial import cKDTree
+
+        super().__init__()
+        cloud = torch.as_tensor(cloud, dtype=dtype)
+        self.points, self.normals, self.k = cloud[:, :3], cloud[:, 3:6], min(k, len(cloud))
+        self.tree = cKDTree(self.points.numpy())
+
+    def forward(self, p: torch.Tensor) -> torch.Tensor:
+        _, idx = self.tree.query(p.detach().reshape(-1, 3).cpu().numpy(), k=self.k)
+        idx = torch.as_tensor(idx, dtype=torch.long).reshape(*p.shape[:-1], self.k)
+        gap = ((self.points[idx] - p[..., None, :]) * self.normals[idx]).sum(-1)
+        return gap.min(-1).values
+
+
+class CloudPenetrationCost(torch.nn.Module):
+    def __init__(self, cloud: torch.Tensor, fk: HandKinematics):
+        super().__init__()
+        self.depth, self.fk = CloudDepth(cloud, dtype=fk.dtype), fk
 
     def forward(self, grasps: torch.Tensor) -> torch.Tensor:
         pts, _ = self.fk.surface(grasps)
@@ -131,7 +168,7 @@ class SelfPenetration(torch.nn.Module):
 class GraspCost(torch.nn.Module):
     """phi = penetration + w_attraction SurfaceAttraction + w_self SelfPenetration."""
 
-    def __init__(self, penetration: PenetrationCost, attraction: SurfaceAttraction | None = None,
+    def __init__(self, penetration: PenetrationCost | CloudPenetrationCost, attraction: SurfaceAttraction | None = None,
                  w_attraction: float = 0.0, self_penetration: SelfPenetration | None = None, w_self: float = 0.0):
         super().__init__()
         self.terms = [(1.0, penetration)]

@@ -82,3 +82,60 @@ def test_surface_attraction_is_the_fingertips_distance_to_the_object():
     far, near = SurfaceAttraction(cloud, fk)(g).item(), SurfaceAttraction(cloud, fk)(g * torch.tensor(
         [0.5] * 3 + [1] * 30, dtype=g.dtype)).item()
     assert far > 5 * 0.1 and near < far  # five tips, each at least 10 cm away when the hand is 30 cm off
+
+
+def test_the_cloud_depth_of_a_sphere_is_its_closed_form():
+    from policies.data import asset_cloud
+    from policies.guidance import CloudDepth
+
+    r = resolve_object("sphere_05").parts[0].size[0]
+    depth = CloudDepth(asset_cloud(resolve_object("sphere_05"), 2048))
+    rng = np.random.default_rng(0)
+    u = rng.normal(size=(200, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    want = rng.uniform(-0.2 * r, 0.5 * r, 200)  # outside to halfway in
+    p = torch.as_tensor(u * (r - want)[:, None])
+    got = depth(p[None])[0].numpy()
+    spacing = np.sqrt(4 * np.pi * r * r / 2048)  # mean distance between samples
+    assert np.abs(got - want).max() < spacing * spacing / r + 1e-4  # a tangent plane's sag over a spacing
+    assert np.array_equal(got > 0, want > 0)
+
+
+def test_the_cloud_penetration_is_the_metrics_up_to_the_cloud(known_good):
+    """On hands pushed into their objects: the deepest point the cloud sees against the
+    benchmark's exact metric, and every hand point's depth against the exact depth."""
+    from policies.data import asset_cloud
+    from policies.guidance import CloudDepth
+
+    fk = HandKinematics(hand_description("shadow"))
+    q, objects = _penetrating(known_good)
+    deepest_gap, point_gap = [], []
+    for g, obj in zip(q, objects):
+        scene, data = scene_for("shadow", obj)
+        scene.set_grasp(data, g)
+        pts, _ = fk.surface(torch.as_tensor(g[None]))
+        cloud = CloudDepth(asset_cloud(resolve_object(obj), 2048))(pts)
+        exact = ObjectDepth(resolve_object(obj))(pts)
+        deepest_gap.append(abs(torch.relu(cloud).max().item() * 1000 - scene.penetration_mm(data)))
+        inside = (exact > 0) | (cloud > 0)
+        point_gap.append(((cloud - exact)[inside].abs() * 1000).numpy())
+    gaps = np.concatenate(point_gap)
+    assert np.mean(deepest_gap) < 0.5 and max(deepest_gap) < 2.0, deepest_gap  # mm
+    assert np.percentile(gaps, 90) < 0.5, np.percentile(gaps, 90)
+
+
+def test_a_cloud_guided_step_lowers_cloud_and_exact_penetration(known_good):
+    from policies.data import asset_cloud
+    from policies.guidance import CloudPenetrationCost
+
+    fk = HandKinematics(hand_description("shadow"))
+    q, objects = _penetrating(known_good)
+    for g, obj in zip(q[:4], objects[:4]):
+        cost = CloudPenetrationCost(asset_cloud(resolve_object(obj), 2048), fk)
+        exact = PenetrationCost(resolve_object(obj), fk)
+        x = torch.tensor(g[None], requires_grad=True)
+        phi = cost(x)
+        assert phi.item() > 0
+        grad, = torch.autograd.grad(phi.sum(), x)
+        step = x.detach() - 1e-3 * grad / grad.norm()
+        assert cost(step).item() < phi.item() and exact(step).item() < exact(x.detach()).item()

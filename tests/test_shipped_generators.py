@@ -102,3 +102,24 @@ def test_the_shipped_diffusion_model_beats_its_architecture_with_random_weights(
         assert s["n_grasps"] == 16 and s["n_invalid"] == 0
         rates[label] = s["success_rate"]
     assert rates["shipped"] - rates["random"] >= 0.30, rates
+
+
+def test_cloud_guided_sampling_lowers_penetration(tmp_path):
+    """Guidance from the observed cloud alone (``penetration="cloud"``) against none, on 2
+    training objects x 8, measured by the exact depth of the hand's deepest point."""
+    import numpy as np
+
+    from harness.api import hand_description, resolve_object
+    from policies.guidance import ObjectDepth
+    from policies.kinematics import HandKinematics
+
+    fk = HandKinematics(hand_description("shadow"))
+    mean_mm = {}
+    for label, kw in (("unguided", {"guidance": 0.0}), ("cloud", {"penetration": "cloud"})):
+        gen = DiffusionGenerator(default_checkpoint("diffusion"), **(settings("diffusion") | kw))
+        deepest = []
+        for obj in ("box_00", "union_00"):
+            pts, _ = fk.surface(torch.as_tensor(gen.generate(obj, 8, seed=1)))
+            deepest.append(torch.relu(ObjectDepth(resolve_object(obj))(pts)).max(-1).values.numpy() * 1000)
+        mean_mm[label] = float(np.mean(np.concatenate(deepest)))
+    assert mean_mm["cloud"] < 0.7 * mean_mm["unguided"], mean_mm
