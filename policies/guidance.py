@@ -93,7 +93,7 @@ class CloudDepth(torch.nn.Module):
         self.tree = cKDTree(self.points.numpy())
 
     def forward(self, p: torch.Tensor) -> torch.Tensor:
-        _, idx = self.tree.query(p.detach().reshape(-1, 3).cpu().numpy(), k=self.k)
+        _, idx = self.tree.query(p.detach().reshape(-1, 3).cpu().numpy(), k=self.k, workers=-1)
         idx = torch.as_tensor(idx, dtype=torch.long).reshape(*p.shape[:-1], self.k)
         gap = ((self.points[idx] - p[..., None, :]) * self.normals[idx]).sum(-1)
         return gap.min(-1).values
