@@ -13,7 +13,9 @@ Two ways to run, as the local pool's two:
   task here); its process keeps its caches (compiled models) across tasks, as a pool worker
   does. An actor that dies is replaced: its results that got out are kept, its other tasks are
   resubmitted, and the death is charged to the oldest of those, the one it was running (an
-  actor runs its tasks in order).
+  actor runs its tasks in order). A task that had finished but whose reply died with the
+  process (replies are sent asynchronously) is the oldest then, and is charged instead, so the
+  task that killed the process gets one try more.
 - ``fresh_process`` (the pool's ``maxtasksperchild=1``): every task, of one input whatever the
   task size, is a Ray task in a worker that exits after it (``max_calls=1``), so a per-process
   seed (OMPL's) is set as in the local run; at most ``workers`` run at once, and Ray reruns a

@@ -112,7 +112,10 @@ def test_a_task_whose_worker_dies_on_every_try_is_a_named_error(tmp_path, fresh_
     with RayPool(1 if not fresh_process else 2, fresh_process=fresh_process, max_retries=2) as pool, \
             pytest.raises(RayTaskFailed, match=r"died 3 times running the task of input \(1, "):
         list(pool.imap_unordered(_logs_and_dies, [(x, str(log), {1: 99}) for x in range(4)]))
-    assert log.read_text().split().count("1") == 3  # max_retries + 1 tries of input 1, no more
+    # max_retries + 1 tries of input 1; one more when the reply of input 0, sent just before input
+    # 1 killed the actor, was lost with the process (Ray replies asynchronously): that death is
+    # then charged to input 0, the oldest task with no result (ray_pool's docstring)
+    assert log.read_text().split().count("1") in (3, 4)
 
 
 def test_a_death_is_charged_to_the_running_task_not_to_those_queued_behind_it(tmp_path):
