@@ -99,14 +99,12 @@ class CloudDepth(torch.nn.Module):
         return gap.min(-1).values
 
 
-class CloudPenetrationCost(torch.nn.Module):
-    def __init__(self, cloud: torch.Tensor, fk: HandKinematics):
-        super().__init__()
-        self.depth, self.fk = CloudDepth(cloud, dtype=fk.dtype), fk
+class CloudPenetrationCost(PenetrationCost):
+    """``PenetrationCost`` with the depth under the observed cloud instead of the object's parts."""
 
-    def forward(self, grasps: torch.Tensor) -> torch.Tensor:
-        pts, _ = self.fk.surface(grasps)
-        return torch.relu(self.depth(pts)).sum(-1)
+    def __init__(self, cloud: torch.Tensor, fk: HandKinematics):
+        torch.nn.Module.__init__(self)
+        self.depth, self.fk = CloudDepth(cloud, dtype=fk.dtype), fk
 
 
 class SurfaceAttraction(torch.nn.Module):
@@ -168,7 +166,7 @@ class SelfPenetration(torch.nn.Module):
 class GraspCost(torch.nn.Module):
     """phi = penetration + w_attraction SurfaceAttraction + w_self SelfPenetration."""
 
-    def __init__(self, penetration: PenetrationCost | CloudPenetrationCost, attraction: SurfaceAttraction | None = None,
+    def __init__(self, penetration: PenetrationCost, attraction: SurfaceAttraction | None = None,
                  w_attraction: float = 0.0, self_penetration: SelfPenetration | None = None, w_self: float = 0.0):
         super().__init__()
         self.terms = [(1.0, penetration)]

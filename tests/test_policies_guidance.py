@@ -27,17 +27,22 @@ def test_the_cost_sees_the_benchmarks_deepest_point(known_good):
         assert abs(deepest * 1000 - scene.penetration_mm(data)) < 1e-4  # mm
 
 
+def _descend(cost, g):
+    """One normalised gradient step of 1e-3 on ``cost`` from grasp ``g``: (start, step, cost)."""
+    x = torch.tensor(g[None], requires_grad=True)
+    phi = cost(x)
+    grad, = torch.autograd.grad(phi.sum(), x)
+    return x.detach(), x.detach() - 1e-3 * grad / grad.norm(), phi.item()
+
+
 def test_a_guidance_step_lowers_the_penetration(known_good):
     fk = HandKinematics(hand_description("shadow"))
     q, objects = _penetrating(known_good)
     for g, obj in zip(q[:4], objects[:4]):
         cost = PenetrationCost(resolve_object(obj), fk)
-        x = torch.tensor(g[None], requires_grad=True)
-        phi = cost(x)
-        assert phi.item() > 0
-        grad, = torch.autograd.grad(phi.sum(), x)
-        step = x.detach() - 1e-3 * grad / grad.norm()
-        assert cost(step).item() < phi.item()
+        _, step, phi = _descend(cost, g)
+        assert phi > 0
+        assert cost(step).item() < phi
 
 
 def test_self_penetration_matches_mujocos_capsule_distances_and_a_step_lowers_it():
@@ -133,9 +138,6 @@ def test_a_cloud_guided_step_lowers_cloud_and_exact_penetration(known_good):
     for g, obj in zip(q[:4], objects[:4]):
         cost = CloudPenetrationCost(asset_cloud(resolve_object(obj), 2048), fk)
         exact = PenetrationCost(resolve_object(obj), fk)
-        x = torch.tensor(g[None], requires_grad=True)
-        phi = cost(x)
-        assert phi.item() > 0
-        grad, = torch.autograd.grad(phi.sum(), x)
-        step = x.detach() - 1e-3 * grad / grad.norm()
-        assert cost(step).item() < phi.item() and exact(step).item() < exact(x.detach()).item()
+        x, step, phi = _descend(cost, g)
+        assert phi > 0
+        assert cost(step).item() < phi and exact(step).item() < exact(x).item()

@@ -47,9 +47,8 @@ PHYSICS_FIELDS = ("object_density", "object_mass", "object_friction", "object_li
                   "noslip_iterations", "impratio")
 
 
-def _configure(scene: GraspScene, p: PushProtocol) -> mujoco.MjModel:
-    m = copy.copy(scene.model)
-    opt = m.opt
+def set_options(opt: mujoco.MjOption, p: PushProtocol) -> None:
+    """The protocol's model options (timestep, gravity, integrator, cone, noslip, impratio)."""
     opt.timestep = p.timestep
     opt.gravity[:] = p.gravity
     if p.integrator is not None:
@@ -61,6 +60,10 @@ def _configure(scene: GraspScene, p: PushProtocol) -> mujoco.MjModel:
     if p.impratio is not None:
         opt.impratio = p.impratio
 
+
+def _configure(scene: GraspScene, p: PushProtocol) -> mujoco.MjModel:
+    m = copy.copy(scene.model)
+    set_options(m.opt, p)
     b, dof = scene.object_body, scene.object_dof
     scale = 1.0
     if p.object_mass is not None:

@@ -38,6 +38,7 @@ from scipy.optimize import brentq
 
 import dataclasses
 
+from harness.grasp.physics import set_options
 from harness.grasp.protocol import PushProtocol
 
 SETTLE_S = 0.5
@@ -120,16 +121,6 @@ class PadCheck:
 
 def _pad_model(p: PushProtocol, box_mass_kg: float, pad_mass_kg: float) -> mujoco.MjModel:
     spec = mujoco.MjSpec()
-    spec.option.gravity = [0.0, 0.0, 0.0]
-    spec.option.timestep = p.timestep
-    if p.integrator is not None:
-        spec.option.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{p.integrator.upper()}")
-    if p.cone is not None:
-        spec.option.cone = getattr(mujoco.mjtCone, f"mjCONE_{p.cone.upper()}")
-    if p.noslip_iterations is not None:
-        spec.option.noslip_iterations = p.noslip_iterations
-    if p.impratio is not None:
-        spec.option.impratio = p.impratio
     hand_friction = list(p.hand_friction or (1.0, 0.005, 0.0001))
     box = spec.worldbody.add_body(name="box")
     box.add_freejoint()
@@ -143,7 +134,9 @@ def _pad_model(p: PushProtocol, box_mass_kg: float, pad_mass_kg: float) -> mujoc
                      condim=p.hand_condim or 3, friction=hand_friction, solref=list(p.hand_solref or _MJCF_SOLREF),
                      solimp=_solimp(p.hand_solimp))
         spec.add_actuator(target=f"slide{side:+d}", trntype=mujoco.mjtTrn.mjTRN_JOINT, gear=[-side, 0, 0, 0, 0, 0])
-    return spec.compile()
+    m = spec.compile()
+    set_options(m.opt, p)  # as the evaluator's model (harness.grasp.physics)
+    return m
 
 
 def pad_check(p: PushProtocol, force_n: float, box_mass_kg: float, pad_mass_kg: float) -> PadCheck:
