@@ -303,9 +303,9 @@ def cmd_objects(args) -> int:
 
     split = builtin_split()
     for name, obj in builtin_objects().items():
-        which = next(k for k in ("test", "novel", "train") if name in split[k])
+        which = next((k for k in ("test", "val", "novel", "train") if name in split[k]), "-")
         kinds = "+".join(p.kind for p in obj.parts)
-        print(f"{name:14s} {which:5s} {kinds}")
+        print(f"{name:16s} {which:5s} {kinds}")
     return 0
 
 
@@ -337,7 +337,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("grasps", nargs="?", default=None, help=".npz with qpos (N, 9+J) and object (N,)")
     e.add_argument("--policy", default=None, metavar="MODULE:FACTORY",
                    help="score a TensorDict module instead of a file: it answers GraspEnv observations")
-    e.add_argument("--objects", default="test", help="with --policy: train, test, all or names")
+    e.add_argument("--objects", default="test", help="with --policy: a split (train, val, test, novel, train48, all) or names")
     e.add_argument("--n-per-object", type=int, default=8, help="with --policy: grasps asked per object")
     e.add_argument("--out", required=True, help="results directory (reruns resume)")
     e.add_argument("--hand", choices=["shadow", "panda-gripper"], default=None,
@@ -351,9 +351,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("grasp-synth", help="data engine: sample grasps that pass the push test",
                        description="Make training grasps: sample hand placements on each object, close the fingers until they touch, keep those that pass the push test. Writes OUT (a grasp file grasp-eval reads) and OUT.stats.json; a killed run resumes.")
-    s.add_argument("--objects", default="train",
-                   help="comma-separated, mixed freely: train, test, all, built-in names, mesh files "
-                        "(.obj/.stl/.ply) and directories of them")
+    s.add_argument("--objects", default="train48",
+                   help="comma-separated, mixed freely: splits (train, val, test, novel, train48, all), built-in names, "
+                        "mesh files (.obj/.stl/.ply) and directories of them; the default, the 48 original training "
+                        "objects, is the run the shipped joint stats come from")
     s.add_argument("--object-scale", type=float, default=1.0, help="scale applied to mesh files (e.g. 0.001 for mm)")
     s.add_argument("--n-per-object", type=int, default=100, help="candidates per object")
     s.add_argument("--out", required=True, help="output .npz (stats go to OUT.stats.json)")
@@ -506,7 +507,7 @@ def build_parser() -> argparse.ArgumentParser:
     dm.set_defaults(fn=cmd_demo)
 
     o = sub.add_parser("objects", help="list the built-in objects and their split",
-                       description="List the 82 built-in objects: name, split (train, test or novel) and their convex parts.")
+                       description="List the built-in objects: name, split (train, val, test, novel, or - for a novel candidate the split left out) and their convex parts.")
     o.set_defaults(fn=cmd_objects)
     return p
 

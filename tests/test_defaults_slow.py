@@ -15,11 +15,11 @@ pytestmark = [pytest.mark.slow, pytest.mark.timeout(3600)]  # minutes each; the 
 
 def test_default_grasp_synth_gives_2000_grasps_on_the_training_objects(tmp_path):
     out = tmp_path / "shadow_train.npz"
-    report = synthesize(list(object_names("train")), 100, out, workers=2, progress=False)
+    report = synthesize(list(object_names("train48")), 100, out, workers=2, progress=False)
     assert report["n_grasps"] >= 2000
     with np.load(out) as z:
         assert z["qpos"].shape == (report["n_grasps"], 33)
-        assert set(z["object"]) <= set(object_names("train"))
+        assert set(z["object"]) <= set(object_names("train48"))
     stats = json.loads(out.with_name("shadow_train.stats.json").read_text())
     assert stats["n"] == report["n_grasps"]
     shipped = json.loads((Path(__file__).parents[1] / "harness" / "data" / "shadow_train.stats.json").read_text())

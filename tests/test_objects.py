@@ -9,19 +9,57 @@ from harness.results import ResumeMismatch
 from harness.sim.objects import builtin_objects, builtin_split, cache_dir, load_mesh_object
 
 
-def test_builtin_set_is_seeded_and_split_48_10_with_24_novel():
-    objs, split = builtin_objects(), builtin_split()
-    assert len(objs) == 82 and len(split["train"]) == 48 and len(split["test"]) == 10 and len(split["novel"]) == 24
-    assert not set(split["train"]) & set(split["test"])
-    assert set(split["all"]) == set(split["train"]) | set(split["test"])
+def test_builtin_splits_are_disjoint_with_300_training_objects_in_10_families():
+    split = builtin_split()
     family = lambda names: {n.rsplit("_", 1)[0] for n in names}  # noqa: E731
-    assert family(split["all"]) == {"box", "sphere", "cylinder", "capsule", "convex", "union"}
+    assert len(split["train"]) >= 300 and len(family(split["train"])) >= 10
+    assert len(split["test"]) == 10 and len(split["train48"]) == 48 and set(split["train48"]) <= set(split["train"])
+    groups = [set(split[k]) for k in ("train", "val", "test", "novel")]
+    assert sum(map(len, groups)) == len(set().union(*groups))  # pairwise disjoint
+    assert set(split["all"]) == groups[0] | groups[1] | groups[2]
+    assert family(split["val"]) <= family(split["train"])  # carved from the training families
     assert not family(split["novel"]) & family(split["all"])  # no novel family is trained on
-    assert len(family(split["novel"])) == 6
+    assert len(split["novel"]) >= 20 and len(family(split["novel"])) >= 6
+    assert set(split["novel"]) <= set(builtin_objects())
+
+
+def test_novel_objects_are_farther_from_training_than_the_test_objects():
+    """The split's definition, on the shipped distance (Chamfer after aligning principal axes):
+    every novel object is farther from every training object than the 90th percentile of the
+    test objects' nearest-training distances."""
+    from harness.sim.shape_distance import ShapeCloud, nearest, novel_threshold_mm
+
+    objs, split = builtin_objects(), builtin_split()
+    train = [ShapeCloud.of(objs[n]) for n in split["train"]]
+    bar = novel_threshold_mm([nearest(ShapeCloud.of(objs[n]), train)[1] for n in split["test"]])
+    assert 1.0 < bar < 10.0
+    novel = {n: nearest(ShapeCloud.of(objs[n]), train) for n in split["novel"]}
+    assert min(d for _, d in novel.values()) > bar, {n: v for n, v in novel.items() if v[1] <= bar}
+
+
+def test_shape_distance_matches_exact_surface_distances_and_ignores_pose():
+    """Against trimesh's exact point-to-surface distances, on the same query points, for two
+    boxes whose principal axes are theirs."""
+    from harness.sim.objects import ObjectAsset, Part
+    from harness.sim.shape_distance import ShapeCloud, aligned_chamfer_mm, nearest
+
+    box = ObjectAsset("box", (Part("box", (0.03, 0.02, 0.015)),))
+    moved = ObjectAsset("moved", (Part("box", (0.03, 0.02, 0.015), (0.01, -0.02, 0.005), (0.5, 0.5, 0.5, 0.5)),))
+    longer = ObjectAsset("longer", (Part("box", (0.045, 0.02, 0.015)),))
+    ball = ObjectAsset("ball", (Part("sphere", (0.025,)),))
+    a, b, c, d = map(ShapeCloud.of, (box, moved, longer, ball))
+    got, signs = aligned_chamfer_mm(a, c)
+    assert np.allclose(a.reference.mean(0), 0) and np.allclose(c.reference.mean(0), 0)  # both centred at the origin
+    exact = 1e3 * 0.5 * (trimesh.proximity.closest_point(longer.parts[0].trimesh(), a.query * signs)[1].mean()
+                         + trimesh.proximity.closest_point(box.parts[0].trimesh(), c.query * signs)[1].mean())
+    assert exact > 2.0 and 0 <= got - exact < 0.5, (got, exact)  # the reference cloud's spacing: under 0.5 mm
+    assert aligned_chamfer_mm(a, b)[0] < 1.0  # the same box elsewhere, turned
+    assert nearest(a, [d, c, b])[0] == "moved" and aligned_chamfer_mm(a, d)[0] > got
 
 
 def test_point_cloud_lies_on_the_surface_with_normals():
-    for name in ("box_00", "union_03", "convex_02", "sphere_01", "bottle_00", "bowl_01", "ringmug_02"):
+    for name in ("box_00", "union_03", "convex_02", "sphere_01", "revolve_03", "compound_05", "plate_07",
+                 "bowl_01", "torus_00", "stool_01", "frame_00"):
         obj = builtin_objects()[name]
         pts, nrm = obj.point_cloud(2048, seed=0)
         assert pts.shape == nrm.shape == (2048, 3)

@@ -223,10 +223,12 @@ def _union(kind: int, rng: np.random.Generator) -> tuple[Part, ...]:
     return (Part("capsule", (r, L)), Part("box", (hx, hy, hz), (0, 0, L + hz)))
 
 
-# ---------------------------------------------------------------- the novel split
+# ---------------------------------------------------------------- the procedural training families
 
-NOVEL_SEED = 7
-NOVEL_FAMILIES = ("bottle", "bowl", "superquadric", "bentcapsule", "ringmug", "tool")
+PROCEDURAL_SEED = 11
+N_PER_FAMILY = 52
+N_VAL_PER_FAMILY = 4
+PROCEDURAL_FAMILIES = ("revolve", "prism", "plate", "hull", "compound", "scaled")
 
 
 def _frustums(profile: list[tuple[float, float]], sections: int = 24) -> tuple[Part, ...]:
@@ -240,31 +242,117 @@ def _frustums(profile: list[tuple[float, float]], sections: int = 24) -> tuple[P
     return tuple(parts)
 
 
-def _novel_specs() -> list[tuple[str, tuple[Part, ...]]]:
-    """24 objects of six families that never appear in train or test: surfaces of revolution
-    (bottles), bowls, superquadrics, bent capsules, mugs with round handles, and tools with
-    heads of other shapes; 4 each, from their own seed."""
-    rng = np.random.default_rng(NOVEL_SEED)
+def _polygon(rng: np.random.Generator, radius: float) -> np.ndarray:
+    """A random convex polygon (k, 2) of 3-8 corners about the origin, ``radius`` on average."""
+    k = int(rng.integers(3, 9))
+    a = np.sort(rng.uniform(0, 2 * np.pi, k)) if k > 4 else np.linspace(0, 2 * np.pi, k, endpoint=False) + rng.uniform(0, np.pi)
+    r = radius * rng.uniform(0.75, 1.25, k)
+    xy = np.stack([r * np.cos(a), r * np.sin(a)], 1)
+    hull = trimesh.convex.convex_hull(np.concatenate([np.c_[xy, np.zeros(k)], np.c_[xy, np.ones(k)]]))
+    xy = np.unique(np.round(hull.vertices[:, :2], 6), axis=0)
+    return xy - (xy.min(0) + xy.max(0)) / 2
+
+
+def _extrusion(xy: np.ndarray, half_height: float) -> Part:
+    v = np.concatenate([np.c_[xy, np.full(len(xy), -half_height)], np.c_[xy, np.full(len(xy), half_height)]])
+    return Part("mesh", vertices=np.round(v, 6))
+
+
+def _primitive(rng: np.random.Generator, scale: float) -> Part:
+    u = lambda a, b: float(rng.uniform(a, b)) * scale  # noqa: E731
+    kind = ("box", "sphere", "cylinder", "capsule")[int(rng.integers(4))]
+    size = {"box": (u(0.6, 1.2), u(0.6, 1.2), u(0.6, 1.2)), "sphere": (u(0.7, 1.2),),
+            "cylinder": (u(0.5, 1.0), u(0.6, 1.4)), "capsule": (u(0.4, 0.8), u(0.6, 1.4))}[kind]
+    return Part(kind, size, quat=_rot_quat(rng))
+
+
+def _scaled(part: Part, s: float) -> Part:
+    pos = tuple(float(v) * s for v in part.pos)
+    if part.kind == "mesh":
+        return Part("mesh", pos=pos, quat=part.quat, vertices=np.round(part.vertices * s, 6))
+    return Part(part.kind, tuple(float(v) * s for v in part.size), pos, part.quat)
+
+
+def _procedural_specs() -> list[tuple[str, tuple[Part, ...]]]:
+    """``N_PER_FAMILY`` objects of each procedural training family, from their own seed:
+    revolved profiles (bottles, cups, vases), extruded convex polygons, thin plates, hulls of
+    random points in a box, unions of 2-4 random primitives at random placements, and the
+    first 48 training objects scaled by 0.7-1.4."""
+    rng = np.random.default_rng(PROCEDURAL_SEED)
     u = lambda a, b: float(rng.uniform(a, b))  # noqa: E731
     out: list[tuple[str, tuple[Part, ...]]] = []
-    for i in range(4):  # bottle: a body, a shoulder, a neck
-        r, h, rn, hn = u(0.022, 0.032), u(0.05, 0.07), u(0.009, 0.013), u(0.02, 0.03)
-        z0 = -(h + hn) / 2
-        prof = [(z0, r * 0.9), (z0 + 0.004, r), (z0 + h * 0.75, r), (z0 + h, rn * 1.2), (z0 + h + hn, rn)]
-        out.append((f"bottle_{i:02d}", _frustums(prof)))
-    for i in range(4):  # bowl: a base disk and a flared wall of tilted staves
-        rb, rt, h, t, n = u(0.025, 0.032), u(0.038, 0.048), u(0.025, 0.035), 0.004, 10
+    for i in range(N_PER_FAMILY):  # revolve: a smooth random radius profile
+        h, r0, k = u(0.05, 0.11), u(0.016, 0.032), int(rng.integers(4, 8))
+        z = np.linspace(-h / 2, h / 2, k + 1)
+        w = rng.normal(size=3) * [0.3, 0.2, 0.1]
+        t = np.linspace(0, 1, k + 1)
+        r = r0 * np.clip(1 + w[0] * np.sin(np.pi * t) + w[1] * np.sin(2 * np.pi * t + u(0, 6.3)) + w[2] * t, 0.45, 1.6)
+        out.append((f"revolve_{i:02d}", _frustums(list(zip(z, r)), sections=20)))
+    for i in range(N_PER_FAMILY):  # prism: an extruded convex polygon
+        out.append((f"prism_{i:02d}", (_extrusion(_polygon(rng, u(0.018, 0.035)), u(0.015, 0.045)),)))
+    for i in range(N_PER_FAMILY):  # plate: a thin extruded polygon
+        out.append((f"plate_{i:02d}", (_extrusion(_polygon(rng, u(0.03, 0.05)), u(0.004, 0.009)),)))
+    for i in range(N_PER_FAMILY):  # hull: random points in a box
+        half = np.array([u(0.015, 0.045), u(0.015, 0.045), u(0.015, 0.045)])
+        v = rng.uniform(-1, 1, size=(int(rng.integers(6, 30)), 3)) * half
+        out.append((f"hull_{i:02d}", (Part("mesh", vertices=np.round(v - v.mean(0), 6)),)))
+    for i in range(N_PER_FAMILY):  # compound: 2-4 primitives, each touching one placed before it
+        parts: list[Part] = []
+        for _ in range(int(rng.integers(2, 5))):
+            p = _primitive(rng, 0.018)
+            if parts:
+                anchor = parts[int(rng.integers(len(parts)))]
+                d = rng.normal(size=3)
+                pos = np.asarray(anchor.pos) + d / np.linalg.norm(d) * u(0.012, 0.028)
+                p = Part(p.kind, p.size, tuple(float(x) for x in pos), p.quat)
+            parts.append(p)
+        c = np.mean([p.pos for p in parts], axis=0)
+        out.append((f"compound_{i:02d}", tuple(Part(p.kind, p.size, tuple(float(x) for x in np.asarray(p.pos) - c),
+                                                     p.quat, p.vertices) for p in parts)))
+    base = dict(_builtin_specs())
+    train48 = _split_58()["train"]
+    for i in range(N_PER_FAMILY):  # scaled: a training object at another size
+        src = train48[int(rng.integers(len(train48)))]
+        s = u(0.7, 0.9) if rng.uniform() < 0.5 else u(1.1, 1.4)
+        out.append((f"scaled_{i:02d}", tuple(_scaled(p, s) for p in base[src])))
+    return out
+
+
+# ---------------------------------------------------------------- the novel split
+
+NOVEL_SEED = 7
+NOVEL_FAMILIES = ("bowl", "superquadric", "bentcapsule", "ringmug", "tool", "torus", "stool", "jack", "frame")
+N_NOVEL_CANDIDATES = 8
+NOVEL_PER_FAMILY = 4
+NOVEL = ("bowl_00", "bowl_01", "bowl_02", "bowl_03", "bentcapsule_02", "bentcapsule_03",
+         "bentcapsule_04", "bentcapsule_06", "ringmug_03", "tool_01", "tool_02", "tool_04",
+         "tool_05", "torus_00", "torus_01", "torus_03", "torus_05", "stool_01",
+         "stool_02", "stool_03", "stool_04", "jack_00", "jack_01", "jack_02",
+         "jack_03", "frame_07")  # python scripts/object_distances.py chose them
+
+
+def _novel_specs() -> list[tuple[str, tuple[Part, ...]]]:
+    """``N_NOVEL_CANDIDATES`` candidates of each of nine families no training family makes:
+    bowls, superquadrics, bent capsules, mugs with round handles, tools with heads of other
+    shapes, tori, stools (a seat on legs), jacks (three crossed capsules) and rectangular
+    frames; from their own seed. ``NOVEL`` names the ones the split keeps."""
+    rng = np.random.default_rng(NOVEL_SEED)
+    u = lambda a, b: float(rng.uniform(a, b))  # noqa: E731
+    n = N_NOVEL_CANDIDATES
+    out: list[tuple[str, tuple[Part, ...]]] = []
+    for i in range(n):  # bowl: a base disk and a flared wall of tilted staves
+        rb, rt, h, t, k = u(0.025, 0.032), u(0.038, 0.048), u(0.025, 0.035), 0.004, 10
         parts = [Part("cylinder", (rb, t / 2), (0, 0, -h / 2 + t / 2))]
         tilt = np.arctan2(rt - rb, h)
-        for k in range(n):
-            yaw = 2 * np.pi * k / n
+        for j in range(k):
+            yaw = 2 * np.pi * j / k
             rm = (rb + rt) / 2
             c = (rm * np.cos(yaw), rm * np.sin(yaw), 0.0)
             q = _quat_mul(_yaw(yaw), (float(np.cos(tilt / 2)), 0.0, float(np.sin(tilt / 2)), 0.0))  # top outward
-            half_w = np.pi * rm / n * 1.05
+            half_w = np.pi * rm / k * 1.05
             parts.append(Part("box", (t / 2, half_w, h / 2 / np.cos(tilt)), c, q))
         out.append((f"bowl_{i:02d}", tuple(parts)))
-    for i in range(4):  # superquadric (convex: both exponents <= 1)
+    for i in range(n):  # superquadric (convex: both exponents <= 1)
         a = np.array([u(0.02, 0.04), u(0.02, 0.04), u(0.02, 0.045)])
         e1, e2 = u(0.3, 1.0), u(0.3, 1.0)
         eta, om = np.meshgrid(np.linspace(-np.pi / 2, np.pi / 2, 13), np.linspace(-np.pi, np.pi, 24, endpoint=False))
@@ -272,26 +360,26 @@ def _novel_specs() -> list[tuple[str, tuple[Part, ...]]]:
         v = np.stack([a[0] * f(np.cos(eta), e1) * f(np.cos(om), e2), a[1] * f(np.cos(eta), e1) * f(np.sin(om), e2),
                       a[2] * f(np.sin(eta), e1)], -1).reshape(-1, 3)
         out.append((f"superquadric_{i:02d}", (Part("mesh", vertices=np.round(np.unique(np.round(v, 6), axis=0), 6)),)))
-    for i in range(4):  # bent capsule: capsules along an arc
-        r, R, span, n = u(0.011, 0.016), u(0.04, 0.07), u(1.2, 2.2), 4
+    for i in range(n):  # bent capsule: capsules along an arc
+        r, R, span, k = u(0.011, 0.016), u(0.04, 0.07), u(1.2, 2.2), 4
         parts = []
-        for k in range(n):
-            th = -span / 2 + span * (k + 0.5) / n
-            seg = span / n * R / 2
+        for j in range(k):
+            th = -span / 2 + span * (j + 0.5) / k
+            seg = span / k * R / 2
             phi = th + np.pi / 2  # the capsule's axis along the arc's tangent
             parts.append(Part("capsule", (r, seg), (R * np.sin(th), 0.0, R * np.cos(th) - R),
                               (float(np.cos(phi / 2)), 0.0, float(np.sin(phi / 2)), 0.0)))
         out.append((f"bentcapsule_{i:02d}", tuple(parts)))
-    for i in range(4):  # mug with a round handle of capsules
+    for i in range(n):  # mug with a round handle of capsules
         r, h = u(0.025, 0.034), u(0.03, 0.045)
         rh, th = u(0.014, 0.02), 0.005
         parts = [Part("cylinder", (r, h))]
-        for k in range(5):  # the outer half of a circle of radius rh, centred just outside the wall
-            a0 = -np.pi / 2 + np.pi * (k + 0.5) / 5
+        for j in range(5):  # the outer half of a circle of radius rh, centred just outside the wall
+            a0 = -np.pi / 2 + np.pi * (j + 0.5) / 5
             parts.append(Part("capsule", (th, np.pi * rh / 10 * 1.1), (r + 0.6 * rh + rh * np.cos(a0), 0.0, rh * np.sin(a0)),
                               (float(np.cos(-a0 / 2)), 0.0, float(np.sin(-a0 / 2)), 0.0)))
         out.append((f"ringmug_{i:02d}", tuple(parts)))
-    for i in range(4):  # tool: a handle and a mallet, axe or spatula head
+    for i in range(n):  # tool: a handle and a mallet, axe or spatula head
         r, L = u(0.009, 0.013), u(0.04, 0.055)
         handle = Part("capsule", (r, L))
         kind = i % 3
@@ -302,6 +390,34 @@ def _novel_specs() -> list[tuple[str, tuple[Part, ...]]]:
         else:
             head = Part("box", (u(0.02, 0.028), u(0.003, 0.004), u(0.025, 0.035)), (0, 0, L + 0.03))
         out.append((f"tool_{i:02d}", (handle, head)))
+    for i in range(n):  # torus: a ring of capsules in the xy plane
+        R, r, k = u(0.028, 0.045), u(0.007, 0.013), 10
+        parts = []
+        for j in range(k):
+            a0 = 2 * np.pi * j / k
+            q = _quat_mul(_yaw(a0), (float(np.cos(np.pi / 4)), float(np.sin(np.pi / 4)), 0.0, 0.0))  # axis along the tangent
+            parts.append(Part("capsule", (r, np.pi * R / k), (R * np.cos(a0), R * np.sin(a0), 0.0), q))
+        out.append((f"torus_{i:02d}", tuple(parts)))
+    for i in range(n):  # stool: a round or square seat on 3-4 legs
+        rs, ts, hl, rl, k = u(0.03, 0.045), u(0.004, 0.007), u(0.02, 0.035), u(0.004, 0.007), int(rng.integers(3, 5))
+        seat = Part("cylinder", (rs, ts), (0, 0, hl)) if i % 2 == 0 else Part("box", (rs * 0.85, rs * 0.85, ts), (0, 0, hl))
+        parts = [seat]
+        for j in range(k):
+            a0 = 2 * np.pi * j / k + np.pi / 4
+            parts.append(Part("cylinder", (rl, hl / 2 + ts / 2), (0.7 * rs * np.cos(a0), 0.7 * rs * np.sin(a0), hl / 2 - ts / 2)))
+        c = np.mean([p.pos for p in parts], axis=0)
+        out.append((f"stool_{i:02d}", tuple(Part(p.kind, p.size, tuple(float(x) for x in np.asarray(p.pos) - c), p.quat)
+                                           for p in parts)))
+    for i in range(n):  # jack: three crossed capsules
+        r, L = u(0.006, 0.01), u(0.025, 0.04)
+        c45 = float(np.cos(np.pi / 4))
+        axes = [(1.0, 0.0, 0.0, 0.0), (c45, c45, 0.0, 0.0), (c45, 0.0, c45, 0.0)]
+        out.append((f"jack_{i:02d}", tuple(Part("capsule", (r, L * u(0.8, 1.2)), quat=q) for q in axes)))
+    for i in range(n):  # frame: four bars round a rectangular hole
+        a, b, t, d = u(0.03, 0.045), u(0.025, 0.04), u(0.005, 0.009), u(0.005, 0.012)
+        out.append((f"frame_{i:02d}", (Part("box", (a, t, d), (0, b - t, 0)), Part("box", (a, t, d), (0, -b + t, 0)),
+                                        Part("box", (t, b - 2 * t, d), (a - t, 0, 0)),
+                                        Part("box", (t, b - 2 * t, d), (-a + t, 0, 0)))))
     return out
 
 
@@ -314,14 +430,13 @@ def _quat_mul(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, float,
 
 @lru_cache(maxsize=1)
 def builtin_objects() -> dict[str, ObjectAsset]:
-    """The 58 train/test objects, then the 24 of the novel split."""
-    return {name: ObjectAsset(name, parts) for name, parts in _builtin_specs() + _novel_specs()}
+    """The 58 original objects, the procedural training families, then the novel candidates."""
+    return {name: ObjectAsset(name, parts)
+            for name, parts in _builtin_specs() + _procedural_specs() + _novel_specs()}
 
 
-@lru_cache(maxsize=1)
-def builtin_split() -> dict[str, tuple[str, ...]]:
-    """The fixed 48/10 split, a seeded draw of 10 test objects stratified by family, with
-    ``all`` their union; and ``novel``, 24 objects of families never in train or test."""
+def _split_58() -> dict[str, tuple[str, ...]]:
+    """The original 48/10 split: a seeded draw of 10 test objects stratified by family."""
     names = [n for n, _ in _builtin_specs()]
     rng = np.random.default_rng(SEED + 1)
     families: dict[str, list[str]] = {}
@@ -329,10 +444,31 @@ def builtin_split() -> dict[str, tuple[str, ...]]:
         families.setdefault(n.rsplit("_", 1)[0], []).append(n)
     quota = {"box": 2, "sphere": 1, "cylinder": 1, "capsule": 1, "convex": 3, "union": 2}
     test = sorted(str(x) for f, q in quota.items() for x in rng.choice(families[f], q, replace=False))
-    train = [n for n in names if n not in test]
-    assert len(train) == N_TRAIN and len(test) == N_TEST
-    return {"train": tuple(train), "test": tuple(test), "all": tuple(names),
-            "novel": tuple(n for n, _ in _novel_specs())}
+    return {"train": tuple(n for n in names if n not in test), "test": tuple(test)}
+
+
+@lru_cache(maxsize=1)
+def builtin_split() -> dict[str, tuple[str, ...]]:
+    """The built-in splits.
+
+    - ``test``: the original 10 test objects; ``train48``: the original 48 training objects.
+    - ``val``: ``N_VAL_PER_FAMILY`` objects of each procedural family (a seeded draw), for
+      model selection and tuning.
+    - ``train``: ``train48`` and the rest of the procedural families.
+    - ``novel``: ``NOVEL``, the novel candidates farther from every training object than the
+      90th percentile of the ``test`` objects' nearest-training distances
+      (``harness.sim.shape_distance``; ``scripts/object_distances.py`` chose them).
+    - ``all``: train, val and test.
+    """
+    old = _split_58()
+    procedural = [n for n, _ in _procedural_specs()]
+    rng = np.random.default_rng(PROCEDURAL_SEED + 1)
+    val = sorted(str(x) for f in PROCEDURAL_FAMILIES
+                 for x in rng.choice([n for n in procedural if n.startswith(f + "_")], N_VAL_PER_FAMILY, replace=False))
+    train = old["train"] + tuple(n for n in procedural if n not in val)
+    assert len(old["train"]) == N_TRAIN and len(old["test"]) == N_TEST
+    return {"train": train, "val": tuple(val), "test": old["test"], "train48": old["train"],
+            "all": train + tuple(val) + old["test"], "novel": NOVEL}
 
 
 def object_names(split: str) -> tuple[str, ...]:
@@ -342,12 +478,12 @@ def object_names(split: str) -> tuple[str, ...]:
     names = tuple(s for s in split.split(",") if s)
     unknown = [n for n in names if n not in builtin_objects()]
     if unknown:
-        raise ValueError(f"unknown object(s) {unknown}; use train, test, all or built-in names")
+        raise ValueError(f"unknown object(s) {unknown}; use a split (train, val, test, novel, train48, all) or built-in names")
     return names
 
 
 def expand_object_refs(spec: str) -> list[str]:
-    """Objects named by a comma-separated ``spec`` of splits (train, test, all), built-in
+    """Objects named by a comma-separated ``spec`` of splits (``builtin_split``), built-in
     names, mesh files (OBJ, STL, PLY), directories of convex pieces (one object each) and
     other directories (every mesh file and pieces directory in them, sorted), mixed freely.
     Mesh paths come back absolute, so a grasp file that names them can be read from anywhere;
@@ -371,7 +507,7 @@ def expand_object_refs(spec: str) -> list[str]:
         elif is_mesh_ref(item):
             refs = [str(path.resolve())]
         else:
-            raise ValueError(f"unknown object {item!r}: not train/test/all, a built-in name, a mesh file "
+            raise ValueError(f"unknown object {item!r}: not a split, a built-in name, a mesh file "
                              "(.obj/.stl/.ply) or a directory of them")
         out += [r for r in refs if r not in out]
     if not out:
