@@ -22,6 +22,7 @@ from torch import nn
 
 from policies.grasp_diffusion import GraspDiffusion
 from policies.networks import ObjectEncoder
+from policies.refine import descend
 
 
 @dataclass(frozen=True)
@@ -87,12 +88,4 @@ class GraspCVAE(nn.Module):
             g = self.output_map(self.denormalise(self.dec(torch.cat([z, c], -1))))
         if cost is None or tta_steps <= 0:
             return g
-        with torch.enable_grad():  # also when called under torch.no_grad (a collector's policy)
-            g = g.double().requires_grad_(True)
-            opt = torch.optim.Adam([g], lr=tta_lr)
-            for _ in range(tta_steps):
-                opt.zero_grad()
-                cost(g).sum().backward()
-                opt.step()
-        with torch.no_grad():
-            return self.output_map(g.float())
+        return descend(g, cost, tta_steps, tta_lr, lambda x: self.output_map(x.float()))

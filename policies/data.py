@@ -69,6 +69,18 @@ class GraspData:
         return TensorDict({"grasp": self.grasps[rows], "object_index": inverse}, batch_size=[len(rows)]), \
             self.clouds[chosen], chosen
 
+    def in_principal_frames(self) -> "GraspData":
+        """The same data with each object's cloud and grasps in its cloud's principal frame."""
+        from policies.frames import Frame
+
+        grasps, clouds = self.grasps.clone(), []
+        for k, cloud in enumerate(self.clouds):
+            frame = Frame.of(cloud)
+            rows = self.object_index == k
+            grasps[rows] = frame.grasp_in(self.grasps[rows].double()).float()
+            clouds.append(frame.cloud_in(cloud.double()).float())
+        return GraspData(grasps, self.object_index, self.objects, torch.stack(clouds), self.hand, self.sha256)
+
     @property
     def rows_of(self) -> list[torch.Tensor]:
         if not hasattr(self, "_rows_of"):

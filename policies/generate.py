@@ -14,6 +14,11 @@ samples of the hand's surface (the benchmark's metric reads 3,200). ``penetratio
 geometry; ``penetration="cloud"`` in the object's point cloud with normals, the observation
 a policy is given (``CloudPenetrationCost``).
 
+Two last steps (issue 21), on the same cost phi (its penetration term as ``penetration`` says,
+with the ``attraction`` and ``self_penetration`` weights): ``rank=k`` draws k n samples and
+keeps the n with the lowest phi (``policies.refine.cheapest``); ``refine_steps`` > 0 then
+descends phi on each kept grasp with Adam at ``refine_lr`` (``policies.refine.descend``).
+
 ``write_grasps`` seeds the k-th object of its list with (seed, k): a run repeats row for row,
 and an object's grasps depend on its place in the list, not on the other objects' samples.
 
@@ -37,6 +42,7 @@ from policies.data import asset_cloud
 from policies.diffusion import Guidance
 from policies.guidance import CloudPenetrationCost, GraspCost, PenetrationCost, SelfPenetration, SurfaceAttraction
 from policies.kinematics import HandKinematics
+from policies.refine import cheapest, descend
 from policies.train import KIND, build
 
 
@@ -59,7 +65,8 @@ class DiffusionGenerator:
     def __init__(self, ckpt: str, guidance: float = 0.0, ddim_steps: int | None = None, clip: float | None = 1.0,
                  window: tuple[int, int] = (0, 10**9), hand: str | None = None, attraction: float = 0.0,
                  self_penetration: float = 0.0, guide_points: int = 1024, form: str = "variance",
-                 dims: str = "all", penetration: str = "exact"):
+                 dims: str = "all", penetration: str = "exact", rank: int = 1, refine_steps: int = 0,
+                 refine_lr: float = 1e-3):
         ck = checkpoint.load(ckpt, KIND, hand)
         self.model, self.hand = build(ck), ck["hand"]
         self.guidance, self.ddim_steps, self.clip, self.window = guidance, ddim_steps, clip, window
@@ -70,23 +77,34 @@ class DiffusionGenerator:
         if penetration not in PENETRATION:
             raise ValueError(f"guidance penetration {penetration!r}: use {' or '.join(PENETRATION)}")
         self.penetration = penetration
-        self.fk = HandKinematics(hand_description(self.hand, guide_points)) if guidance > 0 else None
-        self._self = SelfPenetration(self.fk) if guidance > 0 and self_penetration > 0 else None
+        if rank < 1 or refine_steps < 0 or not refine_lr > 0:
+            raise ValueError(f"rank {rank} must be at least 1, refine_steps {refine_steps} at least 0, "
+                             f"refine_lr {refine_lr} positive")
+        self.rank, self.refine_steps, self.refine_lr = rank, refine_steps, refine_lr
+        costed = guidance > 0 or rank > 1 or refine_steps > 0
+        self.fk = HandKinematics(hand_description(self.hand, guide_points)) if costed else None
+        self._self = SelfPenetration(self.fk) if costed and self_penetration > 0 else None
         self.source = {"checkpoint": str(ckpt), "guidance": guidance, "ddim_steps": ddim_steps, "window": list(window),
                        "attraction": attraction, "self_penetration": self_penetration,
                        "guide_points": guide_points, "form": form, "clip": clip, "dims": dims,
                        "penetration": penetration}
+        if rank > 1 or refine_steps > 0:
+            self.source.update(rank=rank, refine_steps=refine_steps, refine_lr=refine_lr)
 
-    def _guidance(self, obj, cloud: torch.Tensor) -> Guidance | None:
-        if self.guidance <= 0:
-            return None
+    def _cost(self, obj, cloud: torch.Tensor) -> GraspCost:
+        """phi of grasps in the object frame."""
         attract = SurfaceAttraction(cloud, self.fk) if self.attraction > 0 else None
         pen = PenetrationCost(obj, self.fk) if self.penetration == "exact" else CloudPenetrationCost(cloud, self.fk)
-        cost = GraspCost(pen, attract, self.attraction, self._self, self.self_penetration)
-        m = self.model
+        return GraspCost(pen, attract, self.attraction, self._self, self.self_penetration)
+
+    def _guidance(self, obj, cloud: torch.Tensor, cost: GraspCost | None = None) -> Guidance | None:
+        if self.guidance <= 0:
+            return None
+        cost = cost if cost is not None else self._cost(obj, cloud)
+        m, frame = self.model, self.model.frame_of(cloud)
 
         def phi(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-            return cost(m.output_map(m.denormalise(x)).double()).to(x.dtype)
+            return cost(m.decode(x.double(), frame)).to(x.dtype)
 
         mask = None
         if self.dims == "fingers":
@@ -98,7 +116,13 @@ class DiffusionGenerator:
         obj = resolve_object(obj_ref, scale)
         cloud = asset_cloud(obj, self.model.config.n_points)
         g = torch.Generator().manual_seed(int(seed))
-        out = self.model.sample(cloud, n, g, self.ddim_steps, self._guidance(obj, cloud))
+        cost = self._cost(obj, cloud) if self.fk is not None else None
+        out = self.model.sample(cloud, n * self.rank, g, self.ddim_steps,
+                                 None if cost is None else self._guidance(obj, cloud, cost))
+        if self.rank > 1:
+            out = cheapest(out, cost, n)
+        if self.refine_steps > 0:
+            out = descend(out, cost, self.refine_steps, self.refine_lr, lambda x: self.model.output_map(x.float()))
         return out.double().numpy()
 
 

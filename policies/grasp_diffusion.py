@@ -11,6 +11,10 @@ diverge. Sampling maps x back through g = mu + sigma x, then, as the documented 
     rot6d   orthonormalised (Gram-Schmidt of its two columns), as the grasp contract requires;
     joints  clamped to the hand's joint limits.
 Nothing else is changed; a sample can still penetrate or miss the object.
+
+With ``frame="principal"`` the model reads the cloud and writes the grasp in the cloud's
+principal frame (``policies.frames``), trained on grasps mapped into their objects' frames;
+``decode`` maps a sample back into the object frame.
 """
 
 from __future__ import annotations
@@ -22,11 +26,13 @@ import torch
 from torch import nn
 
 from policies.diffusion import Guidance, eps_loss, make_schedule, sample_ddim, sample_ddpm
+from policies.frames import Frame
 from policies.kinematics import rot6d_to_matrix
 from policies.networks import ObjectEncoder, PoseDenoiser
 
 
 MAX_REACH_M = 0.5  # no grasp root lies farther from the object's origin
+FRAMES = ("object", "principal")
 
 
 @dataclass(frozen=True)
@@ -39,6 +45,7 @@ class DiffusionConfig:
     schedule: str = "cosine"
     T: int = 100
     n_points: int = 1024  # object surface points (with normals) the encoder reads
+    frame: str = "object"  # the object's own frame, or "principal": its cloud's principal axes
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -48,6 +55,8 @@ class GraspDiffusion(nn.Module):
     def __init__(self, config: DiffusionConfig, hand: str, mean: np.ndarray, std: np.ndarray,
                  limits: np.ndarray):
         super().__init__()
+        if config.frame not in FRAMES:
+            raise ValueError(f"frame {config.frame!r}: use {' or '.join(FRAMES)}")
         self.config, self.hand = config, hand
         dim = len(mean)
         self.encoder = ObjectEncoder(config.width, config.tokens)
@@ -99,10 +108,23 @@ class GraspDiffusion(nn.Module):
         hi = torch.cat([torch.full((3,), MAX_REACH_M), torch.full((6,), 1.0), self.limits[:, 1]])
         return self.normalise(lo), self.normalise(hi)
 
+    def frame_of(self, cloud: torch.Tensor) -> Frame | None:
+        """The frame the model works in for this cloud (object frame: None)."""
+        return Frame.of(cloud) if self.config.frame == "principal" else None
+
+    def decode(self, x: torch.Tensor, frame: Frame | None) -> torch.Tensor:
+        """A normalised sample (B, D) as grasp vectors in the object frame (differentiable)."""
+        g = self.output_map(self.denormalise(x))
+        return g if frame is None else frame.grasp_out(g)
+
     @torch.no_grad()
     def sample(self, cloud: torch.Tensor, n: int, generator: torch.Generator, ddim_steps: int | None = None,
                guidance: Guidance | None = None) -> torch.Tensor:
-        """``n`` grasp vectors (n, D) for one object cloud (N, 6)."""
+        """``n`` grasp vectors (n, D), in the object frame, for one object cloud (N, 6) in that
+        frame; ``guidance.phi`` reads the normalised sample (``decode`` maps it)."""
+        frame = self.frame_of(cloud)
+        if frame is not None:
+            cloud = frame.cloud_in(cloud.double())
         context = self.tokens(cloud[None].float()).expand(n, -1, -1)
         model = lambda x, t: self.eps(x, t, context)  # noqa: E731
         bounds = self.x0_bounds()
@@ -110,4 +132,4 @@ class GraspDiffusion(nn.Module):
             x = sample_ddim(model, self.schedule, (n, self.dim), generator, ddim_steps, guidance, x0_bounds=bounds)
         else:
             x = sample_ddpm(model, self.schedule, (n, self.dim), generator, guidance, x0_bounds=bounds)
-        return self.output_map(self.denormalise(x))
+        return self.decode(x, frame).float()

@@ -27,7 +27,8 @@ def defaults() -> dict:
     return json.loads(path.read_text()) if path.exists() else {}
 
 
-SETTINGS = {"diffusion": ("guidance", "window", "clip", "form", "dims", "attraction", "self_penetration"),
+SETTINGS = {"diffusion": ("guidance", "window", "clip", "form", "dims", "attraction", "self_penetration", "penetration",
+                          "rank", "refine_steps", "refine_lr"),
             "cvae": ("tta_steps",)}
 
 

@@ -57,6 +57,8 @@ def train(data_path: str | Path, out: str | Path, config=DiffusionConfig(), step
                "decay_steps": steps if lr_decay == "cosine" else None}
     torch.manual_seed(seed)
     data = GraspData.load(data_path, config.n_points)
+    if getattr(config, "frame", "object") == "principal":
+        data = data.in_principal_frames()
     hand = hand_description(data.hand)
     mean, std = data.grasps.mean(0), data.grasps.std(0)
     kind = next(k for k, (c, _) in KINDS.items() if isinstance(config, c))
