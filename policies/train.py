@@ -51,10 +51,16 @@ def build(ck: dict):
 def train(data_path: str | Path, out: str | Path, config=DiffusionConfig(), steps: int = FOREVER,
           minutes: float = 30.0, batch: int = 128, lr: float = 2e-4, seed: int = 0, save_every: int = 500,
           progress: bool = True, command: str = "", objects_per_batch: int = 8, lr_decay: str = "none",
-          ema: float = 0.0) -> dict:
+          ema: float = 0.0, physics: dict | None = None) -> dict:
+    """``physics``: {"t_max", "w_pen", "w_contact", "points"} adds ``policies.physics_loss``'s
+    terms (diffusion only), with ``points`` hand surface points."""
     check_schedule(steps, lr_decay, ema)
     options = {"lr": lr, "batch": batch, "objects_per_batch": objects_per_batch, "lr_decay": lr_decay, "ema": ema,
                "decay_steps": steps if lr_decay == "cosine" else None}
+    if physics:
+        if not isinstance(config, DiffusionConfig):
+            raise ValueError("the physics-aware terms are for the diffusion model")
+        options["physics"] = dict(physics)
     torch.manual_seed(seed)
     data = GraspData.load(data_path, config.n_points)
     if getattr(config, "frame", "object") == "principal":
@@ -64,10 +70,18 @@ def train(data_path: str | Path, out: str | Path, config=DiffusionConfig(), step
     kind = next(k for k, (c, _) in KINDS.items() if isinstance(config, c))
     model = KINDS[kind][1](config, data.hand, mean.numpy(), std.numpy(), hand.joint_limits)
     groups = [model.group(c) for c in data.clouds]  # the token centres of each object, once
+    terms = None
+    if physics:
+        from policies.kinematics import HandKinematics
+        from policies.physics_loss import PhysicsLoss
+
+        fk = HandKinematics(hand_description(data.hand, int(physics["points"])), dtype=torch.float32)
+        terms = PhysicsLoss(fk, data.clouds, int(physics["t_max"]), float(physics["w_pen"]), float(physics["w_contact"]))
 
     def batch_loss(gen: torch.Generator) -> torch.Tensor:
         td, clouds, chosen = data.batch(batch, gen, objects_per_batch)
-        return model.loss(td["grasp"], td["object_index"], clouds, gen, [groups[k] for k in chosen.tolist()])
+        extra = {"physics": terms, "objects": chosen} if terms is not None else {}
+        return model.loss(td["grasp"], td["object_index"], clouds, gen, [groups[k] for k in chosen.tolist()], **extra)
 
     run = Run(Path(out), kind, config.to_dict(), data.sha256, options,
               meta={"hand": data.hand, "mean": mean, "std": std,
@@ -96,6 +110,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--lr-decay", choices=("none", "cosine"), default="none",
                     help="cosine: decay the rate to 0 over --steps")
     ap.add_argument("--ema", type=float, default=0.0, help="weight-average decay (0: off; e.g. 0.999)")
+    ap.add_argument("--physics", default=None, metavar="T_MAX,W_PEN,W_CONTACT[,POINTS]",
+                    help="diffusion only: physics-aware terms on the predicted x0 at t < T_MAX (policies.physics_loss), "
+                         "e.g. 20,1.0,1.0 (256 hand points unless POINTS)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--save-every", type=int, default=500)
     ap.add_argument("--quiet", action="store_true")
@@ -111,11 +128,22 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--ema must lie in [0, 1)")
     if args.lr_decay == "cosine" and args.steps >= FOREVER:
         ap.error("--lr-decay cosine needs --steps")
+    physics = None
+    if args.physics:
+        try:
+            vals = [float(v) for v in args.physics.split(",")]
+            if len(vals) not in (3, 4) or vals[0] < 1 or min(vals) < 0:
+                raise ValueError
+        except ValueError:
+            ap.error(f"--physics {args.physics!r}: give T_MAX,W_PEN,W_CONTACT[,POINTS], T_MAX >= 1, weights >= 0")
+        physics = {"t_max": int(vals[0]), "w_pen": vals[1], "w_contact": vals[2],
+                   "points": int(vals[3]) if len(vals) == 4 else 256}
     config = config_cls(**{f.name: getattr(args, f.name) for f in fields(config_cls)})
     try:
         report = train(args.data, args.out, config, args.steps, args.minutes, args.batch, args.lr, args.seed,
                        args.save_every, not args.quiet, command=" ".join(["python -m policies.train", *(sys.argv[1:] if argv is None else argv)]),
-                       objects_per_batch=args.objects_per_batch, lr_decay=args.lr_decay, ema=args.ema)
+                       objects_per_batch=args.objects_per_batch, lr_decay=args.lr_decay, ema=args.ema,
+                       physics=physics)
     except (checkpoint.CheckpointError, InputError, ValueError) as e:
         print(f"policies.train: error: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
