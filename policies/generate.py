@@ -82,7 +82,7 @@ class DiffusionGenerator:
                              f"refine_lr {refine_lr} positive")
         self.rank, self.refine_steps, self.refine_lr = rank, refine_steps, refine_lr
         costed = guidance > 0 or rank > 1 or refine_steps > 0
-        self.fk = HandKinematics(hand_description(self.hand, guide_points)) if costed else None
+        self.fk = HandKinematics(hand_description(self.hand, guide_points), torch.float32) if costed else None
         self._self = SelfPenetration(self.fk) if costed and self_penetration > 0 else None
         self.source = {"checkpoint": str(ckpt), "guidance": guidance, "ddim_steps": ddim_steps, "window": list(window),
                        "attraction": attraction, "self_penetration": self_penetration,
@@ -104,7 +104,7 @@ class DiffusionGenerator:
         m, frame = self.model, self.model.frame_of(cloud)
 
         def phi(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-            return cost(m.decode(x.double(), frame)).to(x.dtype)
+            return cost(m.decode(x, frame)).to(x.dtype)
 
         mask = None
         if self.dims == "fingers":

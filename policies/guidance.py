@@ -84,7 +84,7 @@ class CloudDepth(torch.nn.Module):
     The neighbours are found on the detached points (a k-d tree); the value is differentiable
     in p."""
 
-    def __init__(self, cloud: torch.Tensor, k: int = 16, dtype: torch.dtype = torch.float64):
+    def __init__(self, cloud: torch.Tensor, k: int = 8, dtype: torch.dtype = torch.float64):
         from scipy.spatial import cKDTree
 
         super().__init__()
@@ -108,11 +108,15 @@ class CloudPenetrationCost(PenetrationCost):
 
 
 class SurfaceAttraction(torch.nn.Module):
-    """sum over fingertip geoms of the smallest distance from its points to the object's samples."""
+    """sum over fingertip geoms of the smallest distance from its points to the object's samples
+    (each point's nearest sample found on a k-d tree, the distance differentiable in the point)."""
 
     def __init__(self, cloud: torch.Tensor, fk: HandKinematics, tip_bodies: tuple[int, ...] | None = None):
+        from scipy.spatial import cKDTree
+
         super().__init__()
         self.cloud, self.fk = cloud[:, :3].to(fk.dtype), fk
+        self.tree = cKDTree(self.cloud.numpy())
         tips = set(fk.desc.tip_bodies if tip_bodies is None else tip_bodies)
         counts = [len(g.points) for g in fk.desc.geoms]
         starts = np.cumsum([0, *counts])
@@ -120,11 +124,10 @@ class SurfaceAttraction(torch.nn.Module):
 
     def forward(self, grasps: torch.Tensor) -> torch.Tensor:
         pts, _ = self.fk.surface(grasps)
-        total = 0.0
-        for a, b in self.slices:
-            d = torch.cdist(pts[:, a:b], self.cloud[None].expand(pts.shape[0], -1, -1))
-            total = total + d.min(dim=-1).values.min(dim=-1).values
-        return total
+        tip = torch.cat([pts[:, a:b] for a, b in self.slices], 1)
+        _, idx = self.tree.query(tip.detach().reshape(-1, 3).cpu().numpy(), workers=-1)
+        d = (tip - self.cloud[torch.as_tensor(idx, dtype=torch.long).reshape(tip.shape[:2])]).norm(dim=-1)
+        return sum(x.min(dim=1).values for x in torch.split(d, [b - a for a, b in self.slices], dim=1))
 
 
 _CAPSULE = 3  # mjtGeom

@@ -22,7 +22,7 @@ def descend(g: torch.Tensor, cost: Cost, steps: int, lr: float, output_map: Call
             ) -> torch.Tensor:
     dtype = g.dtype
     with torch.enable_grad():  # also when called under torch.no_grad (a collector's policy)
-        g = g.detach().double().requires_grad_(True)
+        g = g.detach().clone().requires_grad_(True)
         opt = torch.optim.Adam([g], lr=lr)
         for _ in range(steps):
             opt.zero_grad()
@@ -34,6 +34,6 @@ def descend(g: torch.Tensor, cost: Cost, steps: int, lr: float, output_map: Call
 
 @torch.no_grad()
 def cheapest(g: torch.Tensor, cost: Cost, n: int) -> torch.Tensor:
-    c = cost(g.double())
+    c = cost(g)
     keep = torch.sort(torch.argsort(c, stable=True)[:n]).values
     return g[keep]
