@@ -122,8 +122,9 @@ def _check_grasp_gen_flags(args) -> None:
             raise InputError(f"--{flag.replace('_', '-')} must be a finite number >= 0, got {v}")
     if args.tta_steps < 0:
         raise InputError(f"--tta-steps must be >= 0, got {args.tta_steps}")
-    if args.generator != "diffusion" and (args.guidance is not None or args.ddim):
-        raise InputError("--guidance and --ddim apply to --generator diffusion only")
+    if args.generator != "diffusion" and (args.guidance is not None or args.ddim or args.rank is not None
+                                          or args.refine_steps is not None):
+        raise InputError("--guidance, --ddim, --rank and --refine-steps apply to --generator diffusion only")
 
 
 STEPS_DEFAULT = 10
@@ -144,7 +145,6 @@ def cmd_grasp_gen(args) -> int:
             raise InputError("--generator copy needs --train GRASPS.npz (the training grasps it copies)")
         report = copy_grasps(args.train, objects, args.n_per_object, args.out, args.seed, args.object_scale)
     else:
-        from policies.checkpoint import CheckpointError
         from policies.generate import CVAEGenerator, DiffusionGenerator, write_grasps
         from policies.shipped import default_checkpoint, settings
 
@@ -152,13 +152,13 @@ def cmd_grasp_gen(args) -> int:
             ckpt = args.checkpoint or default_checkpoint(args.generator)
             if args.generator == "diffusion":
                 kw = settings("diffusion")  # the tuned guidance; the flags given override it
-                for flag in ("guidance", "attraction", "self_penetration", "penetration"):
+                for flag in ("guidance", "attraction", "self_penetration", "penetration", "rank", "refine_steps"):
                     if getattr(args, flag) is not None:
                         kw[flag] = getattr(args, flag)
                 gen = DiffusionGenerator(ckpt, ddim_steps=args.steps if args.ddim else None, **kw)
             else:
                 gen = CVAEGenerator(ckpt, tta_steps=args.tta_steps)
-        except CheckpointError as e:
+        except ValueError as e:  # CheckpointError too; or a bad setting
             raise InputError(str(e)) from None
         report = write_grasps(gen, objects, args.n_per_object, args.out, args.seed, args.object_scale)
     print(json.dumps(report, indent=2))
@@ -384,6 +384,11 @@ def build_parser() -> argparse.ArgumentParser:
     gg.add_argument("--penetration", choices=["exact", "cloud"], default=None,
                     help="diffusion, guided: measure the hand's penetration in the object's convex parts (exact, the "
                          "shipped setting) or in its point cloud with normals, the observation alone (cloud)")
+    gg.add_argument("--rank", type=int, default=None,
+                    help="diffusion: draw RANK times the grasps asked and keep the cheapest by the guidance cost "
+                         "(default: the shipped setting; 1 keeps every draw)")
+    gg.add_argument("--refine-steps", type=int, default=None,
+                    help="diffusion: Adam steps on the guidance cost after sampling (default: the shipped setting)")
     gg.add_argument("--tta-steps", type=int, default=0,
                     help="cvae: test-time adaptation steps on the penetration cost (0: the plain cVAE)")
     gg.add_argument("--train", default=None, help="copy: the training grasp file to copy from")

@@ -77,9 +77,11 @@ class DiffusionGenerator:
         if penetration not in PENETRATION:
             raise ValueError(f"guidance penetration {penetration!r}: use {' or '.join(PENETRATION)}")
         self.penetration = penetration
-        if rank < 1 or refine_steps < 0 or not refine_lr > 0:
-            raise ValueError(f"rank {rank} must be at least 1, refine_steps {refine_steps} at least 0, "
-                             f"refine_lr {refine_lr} positive")
+        for bad, what in ((rank < 1, f"rank {rank} must be at least 1"),
+                          (refine_steps < 0, f"refine_steps {refine_steps} must be at least 0"),
+                          (not refine_lr > 0, f"refine_lr {refine_lr} must be positive")):
+            if bad:
+                raise ValueError(what)
         self.rank, self.refine_steps, self.refine_lr = rank, refine_steps, refine_lr
         costed = guidance > 0 or rank > 1 or refine_steps > 0
         self.fk = HandKinematics(hand_description(self.hand, guide_points), torch.float32) if costed else None

@@ -10,7 +10,7 @@ and two costs of g_hat's hand surface points p_i (``HandKinematics.surface``) jo
     penetration  sum_i max(0, depth_cloud(p_i))                         [m]
     contact      sum over fingertip geoms of min_i |p_i - nearest cloud point|   [m]
 
-with depth_cloud the gap below the nearest of the tangent planes at the 16 nearest cloud points
+with depth_cloud the gap below the nearest of the tangent planes at the 8 nearest cloud points
 (``policies.guidance.CloudDepth``). Each is averaged over the low-noise rows of the batch and
 weighted: loss = eps_loss + w_pen penetration + w_contact contact. The clouds are the model
 frame's (principal-frame data brings principal-frame clouds), so g_hat needs no other map.
