@@ -129,19 +129,27 @@ class DiffusionGenerator:
 
 
 class CVAEGenerator:
-    """The cVAE baseline; ``tta_steps`` > 0 post-optimises each sample's penetration (TTA)."""
+    """The cVAE baseline; ``tta_steps`` > 0 post-optimises each sample's penetration (TTA),
+    measured as ``penetration`` says (``DiffusionGenerator``'s two settings)."""
 
-    def __init__(self, ckpt: str, tta_steps: int = 0, tta_lr: float = 2e-3, hand: str | None = None):
+    def __init__(self, ckpt: str, tta_steps: int = 0, tta_lr: float = 2e-3, hand: str | None = None,
+                 penetration: str = "exact"):
         ck = checkpoint.load(ckpt, "grasp-cvae", hand)
         self.model, self.hand = build(ck), ck["hand"]
-        self.tta_steps, self.tta_lr = tta_steps, tta_lr
+        if penetration not in PENETRATION:
+            raise ValueError(f"test-time adaptation penetration {penetration!r}: use {' or '.join(PENETRATION)}")
+        self.tta_steps, self.tta_lr, self.penetration = tta_steps, tta_lr, penetration
         self.fk = HandKinematics(hand_description(self.hand)) if tta_steps > 0 else None
         self.source = {"checkpoint": str(ckpt), "tta_steps": tta_steps, "tta_lr": tta_lr}
+        if penetration != "exact":
+            self.source["penetration"] = penetration
 
     def generate(self, obj_ref: str, n: int, seed: int = 0, scale: float = 1.0) -> np.ndarray:
         obj = resolve_object(obj_ref, scale)
         cloud = asset_cloud(obj, self.model.config.n_points)
-        cost = PenetrationCost(obj, self.fk) if self.tta_steps > 0 else None
+        cost = None
+        if self.tta_steps > 0:
+            cost = PenetrationCost(obj, self.fk) if self.penetration == "exact" else CloudPenetrationCost(cloud, self.fk)
         g = torch.Generator().manual_seed(int(seed))
         return self.model.sample(cloud, n, g, cost, self.tta_steps, self.tta_lr).double().numpy()
 

@@ -5,6 +5,9 @@ run (the machines are shared, so only the ratio carries over): each setting draw
 samples for each of ``--objects``, ``--repeats`` times, and the best time counts.
 
     python scripts/bench_generators.py [--objects box_04,union_03,convex_03] [--n 64] [--repeats 3] [--threads 1]
+        [--checkpoint CKPT]
+
+``--checkpoint`` times another diffusion checkpoint in place of the shipped one.
 """
 
 from __future__ import annotations
@@ -24,13 +27,19 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=64)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--checkpoint", default=None, help="a diffusion checkpoint (default: the shipped one)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     objects = args.objects.split(",")
-    diffusion, cvae = default_checkpoint("diffusion"), default_checkpoint("cvae")
+    diffusion, cvae = args.checkpoint or default_checkpoint("diffusion"), default_checkpoint("cvae")
+    tuned = settings("diffusion")
+    cloud = {**tuned, "penetration": "cloud"}
     rows = {
         "diffusion, no guidance (100 DDPM steps)": DiffusionGenerator(diffusion),
-        "diffusion, guided (shipped setting)": DiffusionGenerator(diffusion, **settings("diffusion")),
+        "diffusion, guided (shipped setting)": DiffusionGenerator(diffusion, **tuned),
+        "diffusion, guided, cloud penetration": DiffusionGenerator(diffusion, **cloud),
+        "diffusion, guided, cloud, + refine 30 steps": DiffusionGenerator(diffusion, **{**cloud, "refine_steps": 30}),
+        "diffusion, guided, cloud, + rank 2": DiffusionGenerator(diffusion, **{**cloud, "rank": 2}),
         "diffusion, no guidance, DDIM 10 steps": DiffusionGenerator(diffusion, ddim_steps=10),
         "diffusion, guided, DDIM 10 steps": DiffusionGenerator(diffusion, ddim_steps=10, **settings("diffusion")),
         "cVAE": CVAEGenerator(cvae),

@@ -11,7 +11,10 @@ and samples/s on this CPU.
 
     python scripts/reproduce_grasp_table.py --train data/train400.npz [--out results/grasp_table]
         [--n-per-object 64] [--splits test,novel] [--presets strict,scenediffuser,dexgraspbench]
-        [--ablations] [--schedules COSINE_CKPT LINEAR_CKPT]
+        [--ablations] [--schedules COSINE_CKPT LINEAR_CKPT] [--previous-diffusion CKPT]
+
+``--previous-diffusion`` adds an earlier diffusion model's rows (unguided, and guided by the
+object's exact parts at its own tuned setting, ``PREVIOUS_GUIDANCE``) beside the shipped one's.
 
 ``--ablations`` adds, on ``test`` under ``strict``, changes to the tuned guided setting: the
 scale lambda in {0.1, 0.5, 1, 10}, DDIM with 10 and 30 steps against the 100 DDPM steps (and
@@ -32,6 +35,8 @@ from pathlib import Path
 from harness.api import evaluate_file, get_protocol, object_names
 
 SIGMAS = ("1", "2", "3", "all")
+PREVIOUS_GUIDANCE = {"guidance": 10.0, "clip": 0.1, "form": "appendix", "dims": "fingers", "attraction": 0.3,
+                     "window": (0, 20), "penetration": "exact"}  # the second model's tuned setting (issue 16)
 
 
 def _generate(name: str, make, objects: list[str], n: int, path: Path, seed: int) -> dict:
@@ -81,6 +86,10 @@ def _makers(args) -> dict:
         "copy": lambda objs, n, out, seed: copy_grasps(args.train, objs, n, out, seed) | {"n_grasps": n * len(objs)},
         "data engine": engine,
     }
+    if args.previous_diffusion:
+        rows["previous diffusion (no guidance)"] = gen(lambda: DiffusionGenerator(args.previous_diffusion))
+        rows["previous diffusion (guided, exact parts)"] = gen(lambda: DiffusionGenerator(args.previous_diffusion,
+                                                                                         **PREVIOUS_GUIDANCE))
     ablations = {}
 
     def guided(**change):
@@ -134,6 +143,8 @@ def main() -> None:
     ap.add_argument("--train", required=True, help="the data-engine training grasps (for copy)")
     ap.add_argument("--diffusion", default=None, help="diffusion checkpoint (default: the shipped one)")
     ap.add_argument("--cvae", default=None, help="cVAE checkpoint (default: the shipped one)")
+    ap.add_argument("--previous-diffusion", default=None, metavar="CKPT",
+                    help="an earlier diffusion checkpoint whose rows go beside the shipped model's")
     ap.add_argument("--schedules", nargs=2, default=None, metavar=("COSINE", "LINEAR"),
                     help="two diffusion checkpoints trained alike but for the schedule (cosine, linear)")
     ap.add_argument("--out", type=Path, default=Path("results/grasp_table"))
