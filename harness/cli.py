@@ -157,7 +157,8 @@ def cmd_grasp_gen(args) -> int:
                         kw[flag] = getattr(args, flag)
                 gen = DiffusionGenerator(ckpt, ddim_steps=args.steps if args.ddim else None, **kw)
             else:
-                gen = CVAEGenerator(ckpt, tta_steps=args.tta_steps)
+                gen = CVAEGenerator(ckpt, tta_steps=args.tta_steps, **({"penetration": args.penetration}
+                                                                       if args.penetration else {}))
         except ValueError as e:  # CheckpointError too; or a bad setting
             raise InputError(str(e)) from None
         report = write_grasps(gen, objects, args.n_per_object, args.out, args.seed, args.object_scale)
@@ -382,8 +383,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="diffusion, guided: weight of the hand self-penetration term (not in the paper; "
                          "default: the shipped setting)")
     gg.add_argument("--penetration", choices=["exact", "cloud"], default=None,
-                    help="diffusion, guided: measure the hand's penetration in the object's convex parts (exact, the "
-                         "shipped setting) or in its point cloud with normals, the observation alone (cloud)")
+                    help="diffusion (guidance, ranking, refinement) and cvae (test-time adaptation): measure the "
+                         "hand's penetration in the object's point cloud with normals, the observation alone (cloud, "
+                         "the default), or in its convex parts, the metric's own geometry (exact)")
     gg.add_argument("--rank", type=int, default=None,
                     help="diffusion: draw RANK times the grasps asked and keep the cheapest by the guidance cost "
                          "(default: the shipped setting; 1 keeps every draw)")

@@ -88,4 +88,4 @@ class GraspCVAE(nn.Module):
             g = self.output_map(self.denormalise(self.dec(torch.cat([z, c], -1))))
         if cost is None or tta_steps <= 0:
             return g
-        return descend(g, cost, tta_steps, tta_lr, lambda x: self.output_map(x.float()))
+        return descend(g.double(), cost, tta_steps, tta_lr, lambda x: self.output_map(x.float())).float()

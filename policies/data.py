@@ -38,6 +38,7 @@ class GraspData:
     clouds: torch.Tensor  # (K, P, 6)
     hand: str
     sha256: str
+    ambiguities: list[torch.Tensor] | None = None  # per object (A_k, 3, 3), in principal frames
 
     @classmethod
     def load(cls, path: str | Path, n_points: int) -> "GraspData":
@@ -70,16 +71,47 @@ class GraspData:
             self.clouds[chosen], chosen
 
     def in_principal_frames(self) -> "GraspData":
-        """The same data with each object's cloud and grasps in its cloud's principal frame."""
-        from policies.frames import Frame
+        """The same data with each object's cloud and grasps in its cloud's principal frame,
+        and the frame's ambiguities (``policies.frames.ambiguities``) per object."""
+        from policies.frames import Frame, ambiguities
 
-        grasps, clouds = self.grasps.clone(), []
+        grasps, clouds, amb = self.grasps.clone(), [], []
         for k, cloud in enumerate(self.clouds):
             frame = Frame.of(cloud)
             rows = self.object_index == k
             grasps[rows] = frame.grasp_in(self.grasps[rows].double()).float()
             clouds.append(frame.cloud_in(cloud.double()).float())
-        return GraspData(grasps, self.object_index, self.objects, torch.stack(clouds), self.hand, self.sha256)
+            amb.append(ambiguities(clouds[-1]))
+        return GraspData(grasps, self.object_index, self.objects, torch.stack(clouds), self.hand, self.sha256, amb)
+
+    def augmented_grasps(self) -> torch.Tensor:
+        """Every grasp under every ambiguity of its object (for normalisation stats)."""
+        from policies.frames import apply
+
+        if self.ambiguities is None:
+            return self.grasps
+        return torch.cat([apply(M, grasps=self.grasps[self.rows_of[k]].double()).float()
+                          for k, amb in enumerate(self.ambiguities) for M in amb])
+
+    def augment(self, grasps: torch.Tensor, object_index: torch.Tensor, clouds: torch.Tensor, chosen: torch.Tensor,
+                groups: list, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor, list, torch.Tensor]:
+        """A batch (``batch``'s grasps, object_index, clouds, chosen, and the clouds' encoder
+        groups) with one ambiguity drawn per object and applied to its cloud, grasps and token
+        centres (farthest-point sampling and nearest-centre membership turn with the cloud);
+        returned with the rotations drawn (K, 3, 3)."""
+        from policies.frames import apply
+
+        grasps, clouds, out_groups, drawn = grasps.clone(), clouds.clone(), [], []
+        for i, k in enumerate(chosen.tolist()):
+            amb = self.ambiguities[k]
+            M = amb[int(torch.randint(0, len(amb), (1,), generator=generator))]
+            drawn.append(M)
+            rows = object_index == i
+            grasps[rows] = apply(M, grasps=grasps[rows].double()).float()
+            clouds[i] = apply(M, cloud=clouds[i].double()).float()
+            centres, member = groups[i]
+            out_groups.append((apply(M, cloud=centres.double()).to(centres.dtype), member))
+        return grasps, clouds, out_groups, torch.stack(drawn)
 
     @property
     def rows_of(self) -> list[torch.Tensor]:

@@ -11,13 +11,26 @@ r_1 r_2, joints q) in the object frame becomes, in the principal frame,
 which is linear in the grasp vector, and points and normals map by p' = R^T (p - c) and
 n' = R^T n. A model that works in this frame sees every object in one orientation, whatever
 the pose the object's author gave it.
+
+The frame is only as well defined as the cloud makes it: a third moment near zero leaves an
+axis's sign to the sample, and near-equal eigenvalues leave the order of their axes to it, so
+another sample of the same surface (a scan, or the environment's denser cloud) can land in a
+frame turned by a half or a quarter turn. ``ambiguities`` lists the rotations M that map the
+frame into the other frames a sample could give: the four sign patterns with det +1 always,
+and with them the swaps of consecutive axes whose eigenvalues lie within ``EIGEN_RATIO``. A
+model is trained with one of them drawn at random per object and batch (``apply``), so it
+does not depend on which one a sample picks.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import itertools
+
 import torch
+
+EIGEN_RATIO = 0.8  # consecutive axes whose variances are closer than this ratio may swap
 
 
 @dataclass(frozen=True)
@@ -54,3 +67,40 @@ class Frame:
         """Grasps (B, D) from this frame back into the object frame (differentiable)."""
         R, c = self.R.to(g.dtype), self.c.to(g.dtype)
         return torch.cat([g[:, :3] @ R.T + c, g[:, 3:6] @ R.T, g[:, 6:9] @ R.T, g[:, 9:]], 1)
+
+
+def ambiguities(cloud: torch.Tensor) -> torch.Tensor:
+    """(A, 3, 3) rotations M (in the principal frame, identity first) between the frames other
+    samples of the cloud's surface may give: S P with S a sign pattern, P the identity or an
+    allowed permutation of the axes, det = +1."""
+    p = cloud[:, :3].double()
+    x = p - p.mean(0)
+    var = torch.linalg.eigvalsh(x.T @ x / len(x)).flip(0)  # largest first
+    close = [bool(var[i + 1] > EIGEN_RATIO * var[i]) for i in range(2)]
+    if all(close):
+        perms = list(itertools.permutations(range(3)))
+    else:
+        perms = [(0, 1, 2)] + [(1, 0, 2)] * close[0] + [(0, 2, 1)] * close[1]
+    out = []
+    for P in perms:
+        for signs in itertools.product((1.0, -1.0), repeat=3):
+            M = torch.zeros(3, 3, dtype=torch.float64)
+            for i, j in enumerate(P):
+                M[i, j] = signs[i]
+            if torch.det(M) > 0:
+                out.append(M)
+    return torch.stack(out)  # the identity first: the first permutation and sign pattern
+
+
+def apply(M: torch.Tensor, cloud: torch.Tensor | None = None, grasps: torch.Tensor | None = None):
+    """The rotation M (3, 3) about the frame's origin applied to a cloud (N, >=3; normals
+    turned too) and to grasps (B, D): p -> M p, r_k -> M r_k, joints unchanged."""
+    out = []
+    if cloud is not None:
+        Mc = M.to(cloud.dtype)
+        parts = [cloud[:, :3] @ Mc.T] + ([cloud[:, 3:6] @ Mc.T] if cloud.shape[1] >= 6 else []) + [cloud[:, 6:]]
+        out.append(torch.cat(parts, 1))
+    if grasps is not None:
+        Mg = M.to(grasps.dtype)
+        out.append(torch.cat([grasps[:, :3] @ Mg.T, grasps[:, 3:6] @ Mg.T, grasps[:, 6:9] @ Mg.T, grasps[:, 9:]], 1))
+    return out[0] if len(out) == 1 else tuple(out)

@@ -9,10 +9,11 @@ posterior variance, the gradient's norm clipped per sample at ``clip``) or the a
 the finger joints only (``dims="fingers"``: not the root pose, not the joints that move the
 palm); ``guidance=0`` samples the model alone. ``attraction`` and ``self_penetration`` add
 those terms to phi with their weights (not in the paper). The cost reads ``guide_points``
-samples of the hand's surface (the benchmark's metric reads 3,200). ``penetration="exact"``
-(the shipped setting) measures their depth in the object's convex parts, the metric's own
-geometry; ``penetration="cloud"`` in the object's point cloud with normals, the observation
-a policy is given (``CloudPenetrationCost``).
+samples of the hand's surface (the benchmark's metric reads 3,200). ``penetration="cloud"``
+(the default) measures their depth under the object's point cloud with normals, the
+observation a policy is given (``CloudPenetrationCost``); ``penetration="exact"`` in the
+object's convex parts, the metric's own geometry (the paper's form, an SDF of the mesh; a
+labelled setting, not the shipped one).
 
 Two last steps (issue 21), on the same cost phi (its penetration term as ``penetration`` says,
 with the ``attraction`` and ``self_penetration`` weights): ``rank=k`` draws k n samples and
@@ -65,7 +66,7 @@ class DiffusionGenerator:
     def __init__(self, ckpt: str, guidance: float = 0.0, ddim_steps: int | None = None, clip: float | None = 1.0,
                  window: tuple[int, int] = (0, 10**9), hand: str | None = None, attraction: float = 0.0,
                  self_penetration: float = 0.0, guide_points: int = 1024, form: str = "variance",
-                 dims: str = "all", penetration: str = "exact", rank: int = 1, refine_steps: int = 0,
+                 dims: str = "all", penetration: str = "cloud", rank: int = 1, refine_steps: int = 0,
                  refine_lr: float = 1e-3):
         ck = checkpoint.load(ckpt, KIND, hand)
         self.model, self.hand = build(ck), ck["hand"]
@@ -133,7 +134,7 @@ class CVAEGenerator:
     measured as ``penetration`` says (``DiffusionGenerator``'s two settings)."""
 
     def __init__(self, ckpt: str, tta_steps: int = 0, tta_lr: float = 2e-3, hand: str | None = None,
-                 penetration: str = "exact"):
+                 penetration: str = "cloud"):
         ck = checkpoint.load(ckpt, "grasp-cvae", hand)
         self.model, self.hand = build(ck), ck["hand"]
         if penetration not in PENETRATION:
@@ -141,7 +142,7 @@ class CVAEGenerator:
         self.tta_steps, self.tta_lr, self.penetration = tta_steps, tta_lr, penetration
         self.fk = HandKinematics(hand_description(self.hand)) if tta_steps > 0 else None
         self.source = {"checkpoint": str(ckpt), "tta_steps": tta_steps, "tta_lr": tta_lr}
-        if penetration != "exact":
+        if tta_steps > 0:
             self.source["penetration"] = penetration
 
     def generate(self, obj_ref: str, n: int, seed: int = 0, scale: float = 1.0) -> np.ndarray:

@@ -89,13 +89,11 @@ class GraspDiffusion(nn.Module):
         return self.denoiser(x, t, context)
 
     def loss(self, grasps: torch.Tensor, object_index: torch.Tensor, clouds: torch.Tensor,
-             generator: torch.Generator, groups: list | None = None, physics=None,
-             objects: torch.Tensor | None = None) -> torch.Tensor:
+             generator: torch.Generator, groups: list | None = None, physics=None) -> torch.Tensor:
         """eps-prediction loss on a batch: grasps (B, D), each sample's row in ``clouds`` (K, N, 6),
         the distinct objects of the batch, each encoded once. With ``physics``
-        (``policies.physics_loss.PhysicsLoss``), its terms on the predicted x_0 of the rows
-        with t < ``physics.t_max`` are added; ``objects`` (K,) are the clouds' indices into
-        the training objects it was built on."""
+        (``PhysicsLoss.for_batch``), its terms on the predicted x_0 of the rows with
+        t < ``physics.t_max`` are added."""
         context = self.tokens(clouds, groups)[object_index]
         model = lambda x, t: self.eps(x, t, context)  # noqa: E731
         x_0 = self.normalise(grasps)
@@ -107,7 +105,7 @@ class GraspDiffusion(nn.Module):
         eps_hat = model(x_t, t)
         low = t < physics.t_max
         g_hat = self.output_map(self.denormalise(self.schedule.x0_from_eps(x_t[low], t[low], eps_hat[low])))
-        return ((eps_hat - eps) ** 2).mean() + physics(g_hat, objects[object_index[low]]).to(x_t.dtype)
+        return ((eps_hat - eps) ** 2).mean() + physics(g_hat, object_index[low]).to(x_t.dtype)
 
     def output_map(self, g: torch.Tensor) -> torch.Tensor:
         """The documented map from a denormalised sample to a grasp vector (see module doc)."""

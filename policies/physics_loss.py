@@ -13,10 +13,14 @@ and two costs of g_hat's hand surface points p_i (``HandKinematics.surface``) jo
 with depth_cloud the gap below the nearest of the tangent planes at the 8 nearest cloud points
 (``policies.guidance.CloudDepth``). Each is averaged over the low-noise rows of the batch and
 weighted: loss = eps_loss + w_pen penetration + w_contact contact. The clouds are the model
-frame's (principal-frame data brings principal-frame clouds), so g_hat needs no other map.
+frame's (principal-frame data brings principal-frame clouds); a batch whose objects were turned
+by one of their frame's ambiguities (``GraspData.augment``) passes those rotations to
+``for_batch``, which turns g_hat back before measuring.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -54,3 +58,27 @@ class PhysicsLoss:
             return torch.zeros((), dtype=self.fk.dtype)
         pen, contact = self.terms(grasps, objects)
         return (self.w_pen * pen + self.w_contact * contact).mean()
+
+    def for_batch(self, chosen: torch.Tensor, rotations: torch.Tensor | None = None) -> "BatchPhysics":
+        """The terms for one batch: its objects ``chosen`` (K,) (indices into the clouds this
+        was built on) and the rotations (K, 3, 3) its objects were turned by, if any."""
+        return BatchPhysics(self, chosen, rotations)
+
+
+@dataclass
+class BatchPhysics:
+    terms: PhysicsLoss
+    chosen: torch.Tensor
+    rotations: torch.Tensor | None = None
+
+    @property
+    def t_max(self) -> int:
+        return self.terms.t_max
+
+    def __call__(self, grasps: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+        """The weighted terms of grasps (B, D), row b on the batch's object ``index[b]``."""
+        if self.rotations is not None:  # p -> M^T p, row-wise: p @ M
+            M = self.rotations[index].to(grasps.dtype)
+            turn = lambda v: torch.einsum("bi,bij->bj", v, M)  # noqa: E731
+            grasps = torch.cat([turn(grasps[:, :3]), turn(grasps[:, 3:6]), turn(grasps[:, 6:9]), grasps[:, 9:]], 1)
+        return self.terms(grasps, self.chosen[index])

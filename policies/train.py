@@ -18,6 +18,7 @@ after ``--minutes`` of wall clock, whichever comes first.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from dataclasses import fields
 from pathlib import Path
@@ -28,7 +29,8 @@ from harness.api import InputError, hand_description
 from policies import checkpoint
 from policies.cvae import CVAEConfig, GraspCVAE
 from policies.data import GraspData
-from policies.grasp_diffusion import DiffusionConfig, GraspDiffusion
+from policies.diffusion import SCHEDULES
+from policies.grasp_diffusion import FRAMES, DiffusionConfig, GraspDiffusion
 from policies.train_loop import FOREVER, Run, check_schedule, fit
 
 KIND = "grasp-diffusion"
@@ -66,7 +68,8 @@ def train(data_path: str | Path, out: str | Path, config=DiffusionConfig(), step
     if getattr(config, "frame", "object") == "principal":
         data = data.in_principal_frames()
     hand = hand_description(data.hand)
-    mean, std = data.grasps.mean(0), data.grasps.std(0)
+    stat_rows = data.augmented_grasps()
+    mean, std = stat_rows.mean(0), stat_rows.std(0)
     kind = next(k for k, (c, _) in KINDS.items() if isinstance(config, c))
     model = KINDS[kind][1](config, data.hand, mean.numpy(), std.numpy(), hand.joint_limits)
     groups = [model.group(c) for c in data.clouds]  # the token centres of each object, once
@@ -80,15 +83,20 @@ def train(data_path: str | Path, out: str | Path, config=DiffusionConfig(), step
 
     def batch_loss(gen: torch.Generator) -> torch.Tensor:
         td, clouds, chosen = data.batch(batch, gen, objects_per_batch)
-        extra = {"physics": terms, "objects": chosen} if terms is not None else {}
-        return model.loss(td["grasp"], td["object_index"], clouds, gen, [groups[k] for k in chosen.tolist()], **extra)
+        grasps, batch_groups, turned = td["grasp"], [groups[k] for k in chosen.tolist()], None
+        if data.ambiguities is not None:
+            grasps, clouds, batch_groups, turned = data.augment(grasps, td["object_index"], clouds, chosen,
+                                                                batch_groups, gen)
+        extra = {"physics": terms.for_batch(chosen, turned)} if terms is not None else {}
+        return model.loss(grasps, td["object_index"], clouds, gen, batch_groups, **extra)
 
     run = Run(Path(out), kind, config.to_dict(), data.sha256, options,
               meta={"hand": data.hand, "mean": mean, "std": std,
                     "limits": torch.as_tensor(hand.joint_limits, dtype=torch.float32), "command": command,
                     "n_train": len(data.grasps), "objects": data.objects},
               load=lambda path: checkpoint.load(path, kind, data.hand),
-              legacy_options={**options, "lr_decay": "none", "ema": 0.0, "decay_steps": None})
+              legacy_options={**options, "lr_decay": "none", "ema": 0.0, "decay_steps": None},
+              legacy_config={"frame": "object"} if kind == KIND else None)
     return fit(model, batch_loss, run, steps=steps, minutes=minutes, lr=lr, lr_decay=lr_decay, ema=ema, seed=seed,
                save_every=save_every, progress=progress)
 
@@ -116,8 +124,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--save-every", type=int, default=500)
     ap.add_argument("--quiet", action="store_true")
+    choices = {"frame": FRAMES, "schedule": tuple(SCHEDULES), "mode": ("cross", "concat")}
     for f in fields(config_cls):
-        ap.add_argument(f"--{f.name.replace('_', '-')}", type=type(f.default), default=f.default)
+        ap.add_argument(f"--{f.name.replace('_', '-')}", type=type(f.default), default=f.default,
+                        choices=choices.get(f.name))
     args = ap.parse_args(argv)
     for name in ("steps", "batch", "objects_per_batch", "save_every"):
         if getattr(args, name) < 1:
@@ -132,10 +142,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.physics:
         try:
             vals = [float(v) for v in args.physics.split(",")]
-            if len(vals) not in (3, 4) or vals[0] < 1 or min(vals) < 0:
+            ints = [vals[0]] + vals[3:]
+            if (len(vals) not in (3, 4) or not all(math.isfinite(v) and v >= 0 for v in vals)
+                    or any(v != int(v) or v < 1 for v in ints)):
                 raise ValueError
         except ValueError:
-            ap.error(f"--physics {args.physics!r}: give T_MAX,W_PEN,W_CONTACT[,POINTS], T_MAX >= 1, weights >= 0")
+            ap.error(f"--physics {args.physics!r}: give T_MAX,W_PEN,W_CONTACT[,POINTS]: whole T_MAX and POINTS "
+                     "of at least 1, finite weights of at least 0")
         physics = {"t_max": int(vals[0]), "w_pen": vals[1], "w_contact": vals[2],
                    "points": int(vals[3]) if len(vals) == 4 else 256}
     config = config_cls(**{f.name: getattr(args, f.name) for f in fields(config_cls)})

@@ -62,6 +62,7 @@ class Run:
     meta: dict = field(default_factory=dict)  # stats, data description, command: saved as given
     load: Callable[[Path], dict] | None = None  # checkpoint.load with the kind's checks (default: by kind)
     legacy_options: dict | None = None  # the options of a checkpoint saved before it recorded them
+    legacy_config: dict | None = None  # config fields added since, with the value older checkpoints meant
 
 
 def fit(model: torch.nn.Module, batch_loss: Callable[[torch.Generator], torch.Tensor], run: Run, *,
@@ -78,7 +79,7 @@ def fit(model: torch.nn.Module, batch_loss: Callable[[torch.Generator], torch.Te
         if "optimizer" not in ck:
             raise checkpoint.CheckpointError(f"{out} is a shipped checkpoint (no optimizer state) and cannot be "
                                              "resumed; use another --out")
-        if ck["data_sha256"] != run.data_sha256 or ck["config"] != run.config:
+        if ck["data_sha256"] != run.data_sha256 or {**(run.legacy_config or {}), **ck["config"]} != run.config:
             raise checkpoint.CheckpointError(f"{out} was trained on other data or another configuration; "
                                              "use another --out")
         before = ck.get("options", run.legacy_options)

@@ -4,7 +4,9 @@ For every ``test`` and ``val`` object and every novel candidate, the nearest ``t
 by ``harness.sim.shape_distance`` (Chamfer distance in mm after aligning principal axes,
 refined by ICP). The novel split keeps, family by family and in index order, up to
 ``NOVEL_PER_FAMILY`` candidates farther from every training object than the 90th percentile
-of the ``test`` objects' distances (by 0.1 mm at least). Prints the tables and the ``NOVEL`` tuple that
+of the ``test`` objects' distances (by 0.1 mm at least), all on the full search (every
+training object); it also reports where ``nearest``'s quicker shortlist (what
+``tests/test_objects.py`` uses) disagrees. Prints the tables and the ``NOVEL`` tuple that
 ``harness/sim/objects.py`` ships; writes every distance to OUT/distances.json.
 
     python scripts/object_distances.py [--out results/distances]
@@ -34,8 +36,15 @@ def main() -> None:
     train = [ShapeCloud.of(objs[n]) for n in tqdm(split["train"], desc="train clouds")]
     rows: dict[str, dict[str, list]] = {}
     candidates = [n for n, _ in _novel_specs()]
+    mismatch = []
     for group, names in (("test", split["test"]), ("val", split["val"]), ("candidates", candidates)):
-        rows[group] = {n: list(nearest(ShapeCloud.of(objs[n]), train)) for n in tqdm(names, desc=group)}
+        rows[group] = {}
+        for n in tqdm(names, desc=group):
+            a = ShapeCloud.of(objs[n])
+            full, quick = nearest(a, train, shortlist=len(train)), nearest(a, train)
+            rows[group][n] = list(full)
+            if quick != full:
+                mismatch.append((n, full, quick))
     bar = novel_threshold_mm([d for _, d in rows["test"].values()])
     kept = []
     for fam in NOVEL_FAMILIES:
@@ -53,6 +62,8 @@ def main() -> None:
     print("|---|---|---|---|")
     for n, (m, d) in rows["candidates"].items():
         print(f"| {n} | {m} | {d:.2f} | {'yes' if n in kept else ('far' if d > bar + HEADROOM_MM else 'no')} |")
+    print(f"\nthe shortlist of harness.sim.shape_distance.nearest missed the nearest object for {len(mismatch)} of "
+          f"{sum(map(len, rows.values()))} objects{': ' if mismatch else ''}{mismatch or ''}")
     print(f"\nNOVEL = {tuple(kept)!r}  # {len(kept)} objects")
 
 

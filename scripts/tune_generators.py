@@ -1,16 +1,19 @@
-"""Choose the shipped generators' settings on training objects, never on test or novel.
+"""Choose the shipped generators' settings on ``val`` (or a slice of training objects), never on
+test or novel.
 
 The diffusion model's guidance (scale lambda, window of guided steps, form, the dimensions
 it moves, the attraction term; ``DIFFUSION_GRID``), the cVAE
 checkpoint (of a sweep of its KL weight beta, by plain success) and its test-time-adaptation
-steps, are picked on a fixed slice of the training objects (every
-``--every``-th of ``train``, fresh samples), scored under ``strict``. The pick is the setting
+steps, are picked on every ``--every``-th object of ``--split`` (``val``, carved from the
+training families, by default; the settings shipped before issue 21 were picked with
+``--split train48 --every 6``), fresh samples, scored under ``strict``. The pick is the setting
 with the highest success with penetration at most 3 mm (the README's headline number), then
 the highest success (for the cVAE, then the fewest adaptation steps); the first of equals
 in the grid wins. Results are kept under ``--out`` by setting tag (a rerun resumes; use
 one ``--out`` per checkpoint, since the cache is not keyed by it) and printed as a table; ``--write`` stores the picks in ``policies/checkpoints/defaults.json``.
 
-    python scripts/tune_generators.py [--only diffusion|cvae] --diffusion CKPT --cvae CKPT [CKPT ...] [--n-per-object 16] [--every 6] [--write]
+    python scripts/tune_generators.py [--only diffusion|cvae] --diffusion CKPT --cvae CKPT [CKPT ...] [--n-per-object 16]
+        [--split val] [--every 1] [--write]
 """
 
 from __future__ import annotations
@@ -53,7 +56,8 @@ def main() -> None:
     ap.add_argument("--diffusion", default=None)
     ap.add_argument("--cvae", default=None, nargs="+", help="one or more cVAE checkpoints (e.g. a beta sweep)")
     ap.add_argument("--n-per-object", type=int, default=16)
-    ap.add_argument("--every", type=int, default=6)
+    ap.add_argument("--split", default="val", help="the objects to tune on (val, or train48 as before issue 21)")
+    ap.add_argument("--every", type=int, default=1)
     ap.add_argument("--out", type=Path, default=Path("results/tune"))
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--only", choices=["diffusion", "cvae"], default=None, help="tune one generator only")
@@ -61,7 +65,7 @@ def main() -> None:
                     help="comma-separated diffusion setting tags to run (default: the whole grid)")
     ap.add_argument("--write", action="store_true", help="store the picks in policies/checkpoints/defaults.json")
     args = ap.parse_args()
-    objects = list(object_names("train"))[:: args.every]
+    objects = list(object_names(args.split))[:: args.every]
     args.out.mkdir(parents=True, exist_ok=True)
 
     def score(tag: str, make) -> tuple[dict, dict]:
@@ -112,7 +116,7 @@ def main() -> None:
             which = f"--diffusion {args.diffusion}" if k == "diffusion" else f"--cvae {' '.join(args.cvae)}"
             subset = f" --settings {args.settings}" if args.settings and k == "diffusion" else ""
             current[k] = dict(v, tuned_by=f"python scripts/tune_generators.py --only {k} {which} "
-                                             f"--n-per-object {args.n_per_object} --every {args.every}{subset}")
+                                             f"--n-per-object {args.n_per_object} --split {args.split} --every {args.every}{subset}")
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(current, indent=1) + "\n")
 

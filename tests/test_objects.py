@@ -18,6 +18,7 @@ def test_builtin_splits_are_disjoint_with_300_training_objects_in_10_families():
     assert sum(map(len, groups)) == len(set().union(*groups))  # pairwise disjoint
     assert set(split["all"]) == groups[0] | groups[1] | groups[2]
     assert family(split["val"]) <= family(split["train"])  # carved from the training families
+    assert "scaled" not in family(split["val"])  # a resized training object cannot validate
     assert not family(split["novel"]) & family(split["all"])  # no novel family is trained on
     assert len(split["novel"]) >= 20 and len(family(split["novel"])) >= 6
     assert set(split["novel"]) <= set(builtin_objects())

@@ -38,6 +38,45 @@ def test_the_principal_frame_of_a_turned_and_moved_object_sees_the_same_cloud_an
     assert torch.allclose(f.grasp_out(f.grasp_in(g)), g, atol=1e-12)
 
 
+def test_grasps_and_clouds_map_into_the_frame_alike():
+    """The hand's surface (forward kinematics) of a grasp mapped into the frame is the hand's
+    surface mapped into it as points; and an augmented batch keeps every hand point's depth."""
+    from harness.api import hand_description
+    from policies.frames import ambiguities, apply
+    from policies.guidance import CloudDepth
+    from policies.kinematics import HandKinematics
+
+    fk = HandKinematics(hand_description("shadow", 256))
+    cloud = asset_cloud(resolve_object("union_03"), 1024).double()
+    f = Frame.of(cloud)
+    g = torch.as_tensor(np.random.default_rng(0).normal(size=(3, 33)))
+    g[:, :3] *= 0.05
+    pts, _ = fk.surface(g)
+    mapped, _ = fk.surface(f.grasp_in(g))
+    assert torch.allclose(mapped, torch.stack([f.cloud_in(p) for p in pts]), atol=1e-9)
+    local, local_g = f.cloud_in(cloud), f.grasp_in(g)
+    depth = CloudDepth(local)(fk.surface(local_g)[0])
+    for M in ambiguities(local):
+        assert abs(torch.det(M) - 1) < 1e-12
+        turned = CloudDepth(apply(M, cloud=local))(fk.surface(apply(M, grasps=local_g))[0])
+        assert torch.allclose(turned, depth, atol=1e-9)
+
+
+def test_the_training_data_in_principal_frames_is_each_objects_frame(known_good):
+    from policies.data import GraspData
+
+    data = GraspData.load(known_good, 256)
+    local = data.in_principal_frames()
+    for k in range(len(data.objects)):
+        f, rows = Frame.of(data.clouds[k]), data.object_index == k
+        assert torch.allclose(f.grasp_out(local.grasps[rows].double()), data.grasps[rows].double(), atol=1e-5)
+        assert torch.allclose(local.clouds[k], f.cloud_in(data.clouds[k].double()).float(), atol=1e-6)
+        assert torch.equal(local.ambiguities[k][0], torch.eye(3, dtype=torch.float64))
+    stats = local.augmented_grasps()
+    assert len(stats) == sum(int((data.object_index == k).sum()) * len(a) for k, a in enumerate(local.ambiguities))
+    assert stats[:, :3].mean(0).abs().max() < 1e-6  # sign flips centre the translations
+
+
 def test_a_principal_frame_model_samples_turned_grasps_for_a_turned_object(known_good, tmp_path):
     path = tmp_path / "p.pt"
     train(known_good, path, TINY_PRINCIPAL, steps=3, batch=8, progress=False)

@@ -35,11 +35,30 @@ def test_the_physics_terms_add_to_the_eps_loss_and_reach_the_denoiser(known_good
     hand = hand_description("shadow", 128)
     model = GraspDiffusion(cfg, "shadow", data.grasps.mean(0).numpy(), data.grasps.std(0).numpy(), hand.joint_limits)
     terms = PhysicsLoss(HandKinematics(hand, dtype=torch.float32), data.clouds, t_max=20, w_pen=10.0, w_contact=10.0)
-    objects = torch.arange(len(data.objects))
-    args = (data.grasps[:16], data.object_index[:16], data.clouds)
+    chosen = torch.tensor([1])  # the batch holds the second object only: its rows index the batch's clouds
+    rows = data.object_index == 1
+    args = (data.grasps[rows][:16], torch.zeros(int(rows.sum()), dtype=torch.long)[:16], data.clouds[chosen])
     plain = model.loss(*args, torch.Generator().manual_seed(0))
-    both = model.loss(*args, torch.Generator().manual_seed(0), physics=terms, objects=objects)
+    both = model.loss(*args, torch.Generator().manual_seed(0), physics=terms.for_batch(chosen))
+    g = model.output_map(data.grasps[rows][:16])
     assert both > plain  # same draws (t_max = T: every row counts), positive terms added
     head = model.denoiser.parameters().__next__()
     grad, = torch.autograd.grad(both - plain, head)
     assert grad.abs().sum() > 0
+    # the batch's object is the second cloud's, not the first's
+    on_1, on_0 = terms(g, torch.ones(len(g), dtype=torch.long)), terms(g, torch.zeros(len(g), dtype=torch.long))
+    assert torch.isclose(terms.for_batch(chosen)(g, torch.zeros(len(g), dtype=torch.long)), on_1) and on_0 != on_1
+
+
+def test_turned_batches_are_measured_turned_back(known_good):
+    from policies.frames import apply, ambiguities
+
+    data = GraspData.load(known_good, 256).in_principal_frames()
+    terms = PhysicsLoss(HandKinematics(hand_description("shadow", 128)), data.clouds, 20, 1.0, 1.0)
+    g = data.grasps[data.object_index == 0][:6].double()
+    M = ambiguities(data.clouds[0])[-1]
+    assert not torch.allclose(M, torch.eye(3, dtype=M.dtype))
+    index = torch.zeros(len(g), dtype=torch.long)
+    straight = terms.for_batch(torch.tensor([0]))(g, index)
+    turned = terms.for_batch(torch.tensor([0]), M[None])(apply(M, grasps=g), index)
+    assert torch.allclose(straight, turned, rtol=1e-6)

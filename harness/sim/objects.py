@@ -296,7 +296,7 @@ def _procedural_specs() -> list[tuple[str, tuple[Part, ...]]]:
         half = np.array([u(0.015, 0.045), u(0.015, 0.045), u(0.015, 0.045)])
         v = rng.uniform(-1, 1, size=(int(rng.integers(6, 30)), 3)) * half
         out.append((f"hull_{i:02d}", (Part("mesh", vertices=np.round(v - v.mean(0), 6)),)))
-    for i in range(N_PER_FAMILY):  # compound: 2-4 primitives, each touching one placed before it
+    for i in range(N_PER_FAMILY):  # compound: 2-4 primitives, each 1.2-2.8 cm from one placed before (most overlap)
         parts: list[Part] = []
         for _ in range(int(rng.integers(2, 5))):
             p = _primitive(rng, 0.018)
@@ -452,8 +452,9 @@ def builtin_split() -> dict[str, tuple[str, ...]]:
     """The built-in splits.
 
     - ``test``: the original 10 test objects; ``train48``: the original 48 training objects.
-    - ``val``: ``N_VAL_PER_FAMILY`` objects of each procedural family (a seeded draw), for
-      model selection and tuning.
+    - ``val``: ``N_VAL_PER_FAMILY`` objects of each procedural family but ``scaled`` (a seeded
+      draw), for model selection and tuning. The 4 ``scaled`` objects of the draw are in no
+      split: each is a training object resized, so it could not validate.
     - ``train``: ``train48`` and the rest of the procedural families.
     - ``novel``: ``NOVEL``, the novel candidates farther from every training object than the
       90th percentile of the ``test`` objects' nearest-training distances
@@ -463,9 +464,10 @@ def builtin_split() -> dict[str, tuple[str, ...]]:
     old = _split_58()
     procedural = [n for n, _ in _procedural_specs()]
     rng = np.random.default_rng(PROCEDURAL_SEED + 1)
-    val = sorted(str(x) for f in PROCEDURAL_FAMILIES
-                 for x in rng.choice([n for n in procedural if n.startswith(f + "_")], N_VAL_PER_FAMILY, replace=False))
-    train = old["train"] + tuple(n for n in procedural if n not in val)
+    drawn = sorted(str(x) for f in PROCEDURAL_FAMILIES
+                   for x in rng.choice([n for n in procedural if n.startswith(f + "_")], N_VAL_PER_FAMILY, replace=False))
+    val = [n for n in drawn if not n.startswith("scaled_")]
+    train = old["train"] + tuple(n for n in procedural if n not in drawn)
     assert len(old["train"]) == N_TRAIN and len(old["test"]) == N_TEST
     return {"train": train, "val": tuple(val), "test": old["test"], "train48": old["train"],
             "all": train + tuple(val) + old["test"], "novel": NOVEL}

@@ -11,8 +11,11 @@ signs are not defined, so the aligned distance is the least over the 8 sign patt
 images included: a mirrored copy counts as seen). Principal axes of near-symmetric shapes
 (cubes, spheres, the round axes of cylinders) are arbitrary, so the ``refine`` nearest by the
 aligned distance are refined by ICP (rigid, from their best sign pattern), and the least of
-the two distances is kept. Refinement only brings shapes closer, so novelty judged on this
-distance errs toward calling a shape seen.
+the two distances is kept; ICP moves a onto b, so the refined distance is not exactly
+symmetric. Refinement only brings shapes closer. ``nearest`` searches a shortlist picked by a
+rough distance (32 query points against 512 reference points); a true nearest object left off
+it would make the answer too large, so ``scripts/object_distances.py`` chooses the novel split
+on the full search and reports where the shortlist disagrees.
 """
 
 from __future__ import annotations
