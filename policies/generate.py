@@ -24,7 +24,8 @@ descends phi on each kept grasp with Adam at ``refine_lr`` (``policies.refine.de
 and an object's grasps depend on its place in the list, not on the other objects' samples.
 
 ``GeneratorModule(generator)`` is the same generator as a TensorDict module for
-``GraspEnv``: it reads ``object`` (the object's name) and ``episode`` and writes ``action``,
+``GraspEnv``: it reads ``cloud`` (the observation; the diffusion generator samples from it),
+``object`` (the object's name) and ``episode`` and writes ``action``,
 batched; the rows of one object in a batch are sampled together, from a generator seeded by
 (seed, the first episode of those rows), so the same batch of episodes gives the same grasps
 (a different batching of the same episodes may not). It samples for the generator's own hand
@@ -49,6 +50,14 @@ from policies.train import KIND, build
 
 GUIDED_DIMS = ("all", "fingers")
 PENETRATION = ("exact", "cloud")  # phi_o from the object's parts, or from the observed cloud alone
+
+
+OBSERVATION_POINTS = 2048  # GraspEnv's default cloud
+
+
+def observation(obj) -> torch.Tensor:
+    """The cloud ``GraspEnv`` observes for an object: (2048, 6) points and normals, seed 0."""
+    return asset_cloud(obj, OBSERVATION_POINTS)
 
 
 def finger_joints(desc) -> np.ndarray:
@@ -95,7 +104,7 @@ class DiffusionGenerator:
             self.source.update(rank=rank, refine_steps=refine_steps, refine_lr=refine_lr)
 
     def _cost(self, obj, cloud: torch.Tensor) -> GraspCost:
-        """phi of grasps in the object frame."""
+        """phi of grasps in the object frame (``obj`` read only by the exact penetration)."""
         attract = SurfaceAttraction(cloud, self.fk) if self.attraction > 0 else None
         pen = PenetrationCost(obj, self.fk) if self.penetration == "exact" else CloudPenetrationCost(cloud, self.fk)
         return GraspCost(pen, attract, self.attraction, self._self, self.self_penetration)
@@ -104,7 +113,7 @@ class DiffusionGenerator:
         if self.guidance <= 0:
             return None
         cost = cost if cost is not None else self._cost(obj, cloud)
-        m, frame = self.model, self.model.frame_of(cloud)
+        m, frame = self.model, self.model.frame_of(cloud[: self.model.config.n_points])
 
         def phi(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
             return cost(m.decode(x, frame)).to(x.dtype)
@@ -115,11 +124,22 @@ class DiffusionGenerator:
         return Guidance(phi, self.guidance, self.window, self.clip, self.form, mask)
 
     def generate(self, obj_ref: str, n: int, seed: int = 0, scale: float = 1.0) -> np.ndarray:
-        """``n`` grasp vectors (n, D) for the object, in its frame."""
+        """``n`` grasp vectors (n, D) for the object, in its frame, from its observation (the
+        cloud ``GraspEnv`` gives)."""
         obj = resolve_object(obj_ref, scale)
-        cloud = asset_cloud(obj, self.model.config.n_points)
+        return self.generate_from_cloud(observation(obj), n, seed, obj)
+
+    def generate_from_cloud(self, observed: torch.Tensor, n: int, seed: int = 0, obj=None) -> np.ndarray:
+        """``n`` grasp vectors (n, D) from an observed cloud (N, 6) of surface points and outward
+        normals in the object's frame. The encoder reads its first ``n_points`` (a cloud's
+        points come in random order); the cloud-based costs read all of it. ``obj`` (its
+        ``ObjectAsset``) is needed only with ``penetration="exact"``."""
+        if self.penetration == "exact" and self.fk is not None and obj is None:
+            raise ValueError("penetration 'exact' reads the object's parts: pass the object, or use 'cloud'")
+        observed = torch.as_tensor(observed, dtype=torch.float32)
+        cloud = observed[: self.model.config.n_points]
         g = torch.Generator().manual_seed(int(seed))
-        cost = self._cost(obj, cloud) if self.fk is not None else None
+        cost = self._cost(obj, observed) if self.fk is not None else None
         out = self.model.sample(cloud, n * self.rank, g, self.ddim_steps,
                                  None if cost is None else self._guidance(obj, cloud, cost))
         if self.rank > 1:
@@ -184,16 +204,22 @@ class GeneratorModule(TensorDictModuleBase):
     def __init__(self, generator, seed: int = 0):
         super().__init__()
         self.generator, self.seed = generator, seed
-        self.in_keys, self.out_keys = ["object", "episode"], ["action"]
+        self.in_keys, self.out_keys = ["cloud", "object", "episode"], ["action"]
 
     def forward(self, td):
         names = td.get("object").tolist() if hasattr(td.get("object"), "tolist") else list(td.get("object"))
         if isinstance(names, str):
             names = [names]
         episodes = td["episode"].reshape(-1).tolist()
+        clouds = td.get("cloud").reshape(len(names), -1, 6) if "cloud" in td.keys() else None
         out = np.zeros((len(names), hand_description(self.generator.hand).dim))
         for name in dict.fromkeys(names):
             rows = [i for i, n in enumerate(names) if n == name]
-            out[rows] = self.generator.generate(name, len(rows), seed=self.seed * 1_000_003 + min(episodes[i] for i in rows))
+            seed = self.seed * 1_000_003 + min(episodes[i] for i in rows)
+            if clouds is not None and hasattr(self.generator, "generate_from_cloud"):
+                obj = resolve_object(name) if getattr(self.generator, "penetration", "cloud") == "exact" else None
+                out[rows] = self.generator.generate_from_cloud(clouds[rows[0]], len(rows), seed=seed, obj=obj)
+            else:
+                out[rows] = self.generator.generate(name, len(rows), seed=seed)
         td["action"] = torch.as_tensor(out).reshape(*td.batch_size, -1)
         return td

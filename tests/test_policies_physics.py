@@ -1,6 +1,7 @@
 """The physics-aware training terms: their closed forms on a sphere, and their place in the loss."""
 
 import numpy as np
+import pytest
 import torch
 
 from harness.api import hand_description, load_grasp_file, resolve_object
@@ -62,3 +63,19 @@ def test_turned_batches_are_measured_turned_back(known_good):
     straight = terms.for_batch(torch.tensor([0]))(g, index)
     turned = terms.for_batch(torch.tensor([0]), M[None])(apply(M, grasps=g), index)
     assert torch.allclose(straight, turned, rtol=1e-6)
+
+
+def test_a_principal_frame_model_trains_with_the_physics_terms_and_resumes(known_good, tmp_path):
+    from policies import checkpoint
+    from policies.train import train
+
+    cfg = DiffusionConfig(width=32, tokens=8, layers=1, heads=2, T=20, n_points=256, frame="principal")
+    physics = {"t_max": 10, "w_pen": 1.0, "w_contact": 0.5, "points": 64}
+    full = train(known_good, tmp_path / "full.pt", cfg, steps=6, batch=8, progress=False, physics=physics)
+    train(known_good, tmp_path / "cut.pt", cfg, steps=3, batch=8, save_every=3, progress=False, physics=physics)
+    cut = train(known_good, tmp_path / "cut.pt", cfg, steps=6, batch=8, progress=False, physics=physics)
+    assert full["last_loss"] == cut["last_loss"]  # the turned batches and the terms repeat on a resume
+    ck = checkpoint.load(tmp_path / "full.pt", "grasp-diffusion")
+    assert ck["options"]["physics"] == physics
+    with pytest.raises(checkpoint.CheckpointError, match="other options"):
+        train(known_good, tmp_path / "full.pt", cfg, steps=8, batch=8, progress=False)  # without the terms
