@@ -123,7 +123,10 @@ class SurfaceAttraction(torch.nn.Module):
         self.slices = [(int(starts[k]), int(starts[k + 1])) for k, g in enumerate(fk.desc.geoms) if g.body_id in tips]
 
     def forward(self, grasps: torch.Tensor) -> torch.Tensor:
-        pts, _ = self.fk.surface(grasps)
+        return self.of_points(self.fk.surface(grasps)[0])
+
+    def of_points(self, pts: torch.Tensor) -> torch.Tensor:
+        """The same sum from the hand's surface points (B, P, 3), already computed."""
         tip = torch.cat([pts[:, a:b] for a, b in self.slices], 1)
         _, idx = self.tree.query(tip.detach().reshape(-1, 3).cpu().numpy(), workers=-1)
         d = (tip - self.cloud[torch.as_tensor(idx, dtype=torch.long).reshape(tip.shape[:2])]).norm(dim=-1)

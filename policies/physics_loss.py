@@ -8,7 +8,7 @@ At a step whose noise level is low (t < ``t_max``), the model's estimate of the 
 and two costs of g_hat's hand surface points p_i (``HandKinematics.surface``) join the eps loss:
 
     penetration  sum_i max(0, depth_cloud(p_i))                         [m]
-    contact      sum over fingertip geoms of min_i |p_i - nearest cloud point|   [m]
+    contact      sum over fingertip geoms of min_i |p_i - nearest cloud point|   [m] (SurfaceAttraction)
 
 with depth_cloud the gap below the nearest of the tangent planes at the 8 nearest cloud points
 (``policies.guidance.CloudDepth``). Each is averaged over the low-noise rows of the batch and
@@ -22,10 +22,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
 import torch
 
-from policies.guidance import CloudDepth
+from policies.guidance import CloudDepth, SurfaceAttraction
 from policies.kinematics import HandKinematics
 
 
@@ -33,9 +32,8 @@ class PhysicsLoss:
     def __init__(self, fk: HandKinematics, clouds: torch.Tensor, t_max: int, w_pen: float, w_contact: float):
         self.fk, self.t_max, self.w_pen, self.w_contact = fk, t_max, w_pen, w_contact
         self.depths = [CloudDepth(c, dtype=fk.dtype) for c in clouds]
-        tips = set(fk.desc.tip_bodies)
-        starts = np.cumsum([0, *[len(g.points) for g in fk.desc.geoms]])
-        self.tip_slices = [(int(starts[k]), int(starts[k + 1])) for k, g in enumerate(fk.desc.geoms) if g.body_id in tips]
+        self.contacts = [SurfaceAttraction(c, fk) for c in clouds]
+        self.tip_slices = self.contacts[0].slices if self.contacts else []
 
     def terms(self, grasps: torch.Tensor, objects: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Penetration and contact (B,) of grasps (B, D), row b on training object ``objects[b]``."""
@@ -44,13 +42,8 @@ class PhysicsLoss:
         contact = torch.zeros(len(grasps), dtype=pts.dtype)
         for k in objects.unique().tolist():
             rows = objects == k
-            p, depth = pts[rows], self.depths[k]
-            pen[rows] = torch.relu(depth(p)).sum(-1)
-            tip = torch.cat([p[:, a:b] for a, b in self.tip_slices], 1)
-            _, idx = depth.tree.query(tip.detach().reshape(-1, 3).numpy())
-            d = (tip - depth.points[torch.as_tensor(idx).reshape(tip.shape[:2])]).norm(dim=-1)
-            per_geom = torch.split(d, [b - a for a, b in self.tip_slices], dim=1)
-            contact[rows] = sum(x.min(dim=1).values for x in per_geom)
+            pen[rows] = torch.relu(self.depths[k](pts[rows])).sum(-1)
+            contact[rows] = self.contacts[k].of_points(pts[rows])
         return pen, contact
 
     def __call__(self, grasps: torch.Tensor, objects: torch.Tensor) -> torch.Tensor:
