@@ -52,21 +52,16 @@ class Frame:
 
     def cloud_in(self, cloud: torch.Tensor) -> torch.Tensor:
         """Points (and normals, if the cloud has them) in this frame."""
-        R, c = self.R.to(cloud.dtype), self.c.to(cloud.dtype)
-        out = [(cloud[:, :3] - c) @ R]
-        if cloud.shape[1] >= 6:
-            out.append(cloud[:, 3:6] @ R)
-        return torch.cat(out + [cloud[:, 6:]], 1)
+        return apply(self.R.T, cloud=torch.cat([cloud[:, :3] - self.c.to(cloud.dtype), cloud[:, 3:]], 1))
 
     def grasp_in(self, g: torch.Tensor) -> torch.Tensor:
         """Grasps (B, D) from the object frame into this frame."""
-        R, c = self.R.to(g.dtype), self.c.to(g.dtype)
-        return torch.cat([(g[:, :3] - c) @ R, g[:, 3:6] @ R, g[:, 6:9] @ R, g[:, 9:]], 1)
+        return apply(self.R.T, grasps=torch.cat([g[:, :3] - self.c.to(g.dtype), g[:, 3:]], 1))
 
     def grasp_out(self, g: torch.Tensor) -> torch.Tensor:
         """Grasps (B, D) from this frame back into the object frame (differentiable)."""
-        R, c = self.R.to(g.dtype), self.c.to(g.dtype)
-        return torch.cat([g[:, :3] @ R.T + c, g[:, 3:6] @ R.T, g[:, 6:9] @ R.T, g[:, 9:]], 1)
+        out = apply(self.R, grasps=g)
+        return torch.cat([out[:, :3] + self.c.to(g.dtype), out[:, 3:]], 1)
 
 
 def ambiguities(cloud: torch.Tensor) -> torch.Tensor:
