@@ -137,7 +137,11 @@ class DiffusionGenerator:
         if self.penetration == "exact" and self.fk is not None and obj is None:
             raise ValueError("penetration 'exact' reads the object's parts: pass the object, or use 'cloud'")
         observed = torch.as_tensor(observed, dtype=torch.float32)
-        cloud = observed[: self.model.config.n_points]
+        need = self.model.config.n_points
+        if observed.ndim != 2 or observed.shape[1] != 6 or observed.shape[0] < need:
+            raise ValueError(f"the observed cloud has shape {tuple(observed.shape)}: give (N, 6) points and "
+                             f"outward normals with N >= {need}")
+        cloud = observed[:need]
         g = torch.Generator().manual_seed(int(seed))
         cost = self._cost(obj, observed) if self.fk is not None else None
         out = self.model.sample(cloud, n * self.rank, g, self.ddim_steps,
@@ -211,7 +215,12 @@ class GeneratorModule(TensorDictModuleBase):
         if isinstance(names, str):
             names = [names]
         episodes = td["episode"].reshape(-1).tolist()
-        clouds = td.get("cloud").reshape(len(names), -1, 6) if "cloud" in td.keys() else None
+        clouds = td.get("cloud") if "cloud" in td.keys() else None
+        if clouds is not None:
+            if clouds.shape[-1] != 6:
+                raise ValueError(f"td['cloud'] has shape {tuple(clouds.shape)}: the generators read points with "
+                                 "normals, (..., N, 6)")
+            clouds = clouds.reshape(len(names), -1, 6)
         out = np.zeros((len(names), hand_description(self.generator.hand).dim))
         for name in dict.fromkeys(names):
             rows = [i for i, n in enumerate(names) if n == name]

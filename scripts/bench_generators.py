@@ -33,15 +33,18 @@ def main() -> None:
     objects = args.objects.split(",")
     diffusion, cvae = args.checkpoint or default_checkpoint("diffusion"), default_checkpoint("cvae")
     tuned = settings("diffusion")
-    cloud = {**tuned, "penetration": "cloud"}
+    guide = {k: v for k, v in tuned.items() if k not in ("rank", "refine_steps", "refine_lr")}
+    cloud = {**guide, "penetration": "cloud"}
     rows = {
         "diffusion, no guidance (100 DDPM steps)": DiffusionGenerator(diffusion),
-        "diffusion, guided (shipped setting)": DiffusionGenerator(diffusion, **tuned),
+        "diffusion, guided, exact parts (the metric's geometry)": DiffusionGenerator(diffusion, **{
+            **guide, "penetration": "exact"}),
         "diffusion, guided, cloud penetration": DiffusionGenerator(diffusion, **cloud),
+        "diffusion, shipped setting": DiffusionGenerator(diffusion, **tuned),
         "diffusion, guided, cloud, + refine 30 steps": DiffusionGenerator(diffusion, **{**cloud, "refine_steps": 30}),
         "diffusion, guided, cloud, + rank 2": DiffusionGenerator(diffusion, **{**cloud, "rank": 2}),
         "diffusion, no guidance, DDIM 10 steps": DiffusionGenerator(diffusion, ddim_steps=10),
-        "diffusion, guided, DDIM 10 steps": DiffusionGenerator(diffusion, ddim_steps=10, **settings("diffusion")),
+        "diffusion, guided, cloud, DDIM 10 steps": DiffusionGenerator(diffusion, ddim_steps=10, **cloud),
         "cVAE": CVAEGenerator(cvae),
         "cVAE + TTA (shipped steps)": CVAEGenerator(cvae, **settings("cvae")),
     }

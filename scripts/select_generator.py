@@ -29,7 +29,7 @@ SAMPLING = {  # name -> DiffusionGenerator settings on top of the shipped guidan
     "guided + rank 4": {"rank": 4},
     "guided + refine 30": {"refine_steps": 30, "refine_lr": 1e-3},
     "guided + rank 4 + refine 30": RANK_REFINE,
-    "rank 4 + refine 30, no guidance": {**RANK_REFINE, "guidance": 0.0},
+    "rank 4 + refine 30 unguided": {**RANK_REFINE, "guidance": 0.0},
 }
 
 
@@ -59,7 +59,13 @@ def main() -> None:
     stats = Path(args.train).with_suffix(".stats.json")
     if not stats.exists():
         ap.error(f"{stats} is missing (grasp-synth writes it beside --train)")
+    if args.n_per_object < 1:
+        ap.error(f"--n-per-object {args.n_per_object}: give at least 1")
     objects = list(object_names(args.split))
+    held_out = sorted(set(objects) & (set(object_names("test")) | set(object_names("novel"))))
+    if held_out:
+        ap.error(f"--split {args.split!r} holds test or novel objects ({', '.join(held_out[:3])}...); "
+                 "select on val, and score test and novel once with scripts/reproduce_grasp_table.py")
     guided = {**settings("diffusion"), "penetration": "cloud"}
     rows = {"copy": lambda objs, n, out, seed: copy_grasps(args.train, objs, n, out, seed) | {"n_grasps": n * len(objs)}}
     for name, ck in models.items():

@@ -66,6 +66,10 @@ def main() -> None:
     ap.add_argument("--write", action="store_true", help="store the picks in policies/checkpoints/defaults.json")
     args = ap.parse_args()
     objects = list(object_names(args.split))[:: args.every]
+    held_out = sorted(set(objects) & (set(object_names("test")) | set(object_names("novel"))))
+    if held_out:
+        ap.error(f"--split {args.split!r} holds test or novel objects ({', '.join(held_out[:3])}...); "
+                 "tune on val or train48, and score test and novel once with scripts/reproduce_grasp_table.py")
     args.out.mkdir(parents=True, exist_ok=True)
 
     def score(tag: str, make) -> tuple[dict, dict]:

@@ -217,3 +217,30 @@ def test_the_generator_module_fills_a_batched_grasp_env(tiny_ckpt):
     first = module(env.reset())["action"]
     env.set_seed(0)
     assert torch.equal(module(env.reset())["action"], first)  # the same episodes give the same grasps
+
+
+def test_the_generator_module_reads_the_observed_cloud_and_nothing_else(tiny_ckpt):
+    """The module's grasps are ``generate_from_cloud`` of the observation: a turned cloud turns
+    the result, and a cloud without normals or an exact cost without the object fail in one line."""
+    from harness.envs import GraspEnv
+    from policies.generate import DiffusionGenerator, GeneratorModule
+
+    gen = DiffusionGenerator(str(tiny_ckpt), ddim_steps=5)
+    env = GraspEnv(objects=["box_00"], batch_size=(2,))
+    td = env.reset()
+    action = GeneratorModule(gen)(td.clone())["action"].numpy()
+    seed = int(td["episode"].reshape(-1).min())
+    cloud = td["cloud"][0]
+    assert np.allclose(action, gen.generate_from_cloud(cloud, 2, seed=seed), atol=1e-6)
+    turned = cloud.clone()
+    turned[:, [0, 1, 3, 4]] = torch.stack([-cloud[:, 1], cloud[:, 0], -cloud[:, 4], cloud[:, 3]], -1)  # 90 deg about z
+    assert not np.allclose(gen.generate_from_cloud(turned, 2, seed=seed), action, atol=1e-3)
+    with pytest.raises(ValueError, match=r"\(N, 6\)"):
+        gen.generate_from_cloud(cloud[:, :3], 2)
+    bad = td.clone()
+    bad["cloud"] = td["cloud"][..., :3]
+    with pytest.raises(ValueError, match="normals"):
+        GeneratorModule(gen)(bad)
+    exact = DiffusionGenerator(str(tiny_ckpt), ddim_steps=5, guidance=1.0, penetration="exact")
+    with pytest.raises(ValueError, match="pass the object"):
+        exact.generate_from_cloud(cloud, 2)
