@@ -39,6 +39,14 @@ def settings(generator: str) -> dict:
     return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items() if k in SETTINGS[generator]}
 
 
+AFTER_SAMPLING = ("rank", "refine_steps", "refine_lr")  # policies.refine's steps, on the guided samples
+
+
+def guidance_settings() -> dict:
+    """The shipped diffusion settings without ranking and refinement: the guided sampler alone."""
+    return {k: v for k, v in settings("diffusion").items() if k not in AFTER_SAMPLING}
+
+
 def default_checkpoint(generator: str) -> str:
     path = ROOT / FILES[generator]
     if not path.exists():

@@ -20,7 +20,7 @@ import torch
 
 def main() -> None:
     from policies.generate import CVAEGenerator, DiffusionGenerator
-    from policies.shipped import default_checkpoint, settings
+    from policies.shipped import default_checkpoint, guidance_settings, settings
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--objects", default="box_04,union_03,convex_03")
@@ -33,7 +33,7 @@ def main() -> None:
     objects = args.objects.split(",")
     diffusion, cvae = args.checkpoint or default_checkpoint("diffusion"), default_checkpoint("cvae")
     tuned = settings("diffusion")
-    guide = {k: v for k, v in tuned.items() if k not in ("rank", "refine_steps", "refine_lr")}
+    guide = guidance_settings()
     cloud = {**guide, "penetration": "cloud"}
     rows = {
         "diffusion, no guidance (100 DDPM steps)": DiffusionGenerator(diffusion),

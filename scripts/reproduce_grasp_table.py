@@ -82,7 +82,7 @@ def _makers(args) -> dict:
         "cVAE": gen(lambda: CVAEGenerator(args.cvae)),
         "cVAE + TTA": gen(lambda: CVAEGenerator(args.cvae, tta_steps=tta)),
         "diffusion (no guidance)": gen(lambda: DiffusionGenerator(args.diffusion)),
-        "diffusion (guided)": gen(lambda: DiffusionGenerator(args.diffusion, **tuned)),
+        "diffusion (shipped setting)": gen(lambda: DiffusionGenerator(args.diffusion, **tuned)),
         "copy": lambda objs, n, out, seed: copy_grasps(args.train, objs, n, out, seed) | {"n_grasps": n * len(objs)},
         "data engine": engine,
     }

@@ -30,13 +30,14 @@ SAMPLING = {  # name -> DiffusionGenerator settings on top of the shipped guidan
     "guided + refine 30": {"refine_steps": 30, "refine_lr": 1e-3},
     "guided + rank 4 + refine 30": RANK_REFINE,
     "rank 4 + refine 30 unguided": {**RANK_REFINE, "guidance": 0.0},
+    "refine 30 unguided": {"refine_steps": 30, "refine_lr": 1e-3, "guidance": 0.0},
 }
 
 
 def main() -> None:
     from harness.grasp.copy import copy_grasps
     from policies.generate import DiffusionGenerator, write_grasps
-    from policies.shipped import settings
+    from policies.shipped import guidance_settings
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--train", required=True, help="the data-engine training grasps (copy, and the sigma stats)")
@@ -66,7 +67,7 @@ def main() -> None:
     if held_out:
         ap.error(f"--split {args.split!r} holds test or novel objects ({', '.join(held_out[:3])}...); "
                  "select on val, and score test and novel once with scripts/reproduce_grasp_table.py")
-    guided = {**settings("diffusion"), "penetration": "cloud"}
+    guided = {**guidance_settings(), "penetration": "cloud"}
     rows = {"copy": lambda objs, n, out, seed: copy_grasps(args.train, objs, n, out, seed) | {"n_grasps": n * len(objs)}}
     for name, ck in models.items():
         for label, extra in sampling.items():

@@ -204,6 +204,19 @@ _values = st.recursive(st.none() | st.booleans() | st.floats(allow_nan=True) | s
                        max_leaves=12)
 
 
+def _object_array(value):
+    """``value`` as np.save stores it: a dict as is, a list as a 1-D object array even when its
+    items are ragged arrays (which np.asarray cannot broadcast), anything else as a 0-d one."""
+    if isinstance(value, dict):
+        return value
+    if isinstance(value, list):
+        out = np.empty(len(value), dtype=object)
+        for i, v in enumerate(value):
+            out[i] = v
+        return out
+    return np.asarray(value, dtype=object)
+
+
 @FUZZ
 @given(fmt=st.sampled_from(["dexgraspnet", "multidex", "multidex-ur", "dexgraspbench", "bodex"]),
        value=_values, raw=st.one_of(st.none(), st.binary(max_size=200)))
@@ -216,7 +229,7 @@ def test_grasp_import_of_arbitrary_files_never_raises(tmp_path_factory, capsys, 
     elif fmt.startswith("multidex"):
         torch.save(value, path)
     else:
-        np.save(path, np.asarray(value, dtype=object) if not isinstance(value, dict) else value, allow_pickle=True)
+        np.save(path, _object_array(value), allow_pickle=True)
     code = main(["grasp-import", "--format", fmt, str(path), "--meshes", str(d), "--out", str(d / "out.npz"), "--quiet"])
     err = capsys.readouterr().err.strip().splitlines()
     assert code in (0, 2) and all(line.startswith(("grasp-import:", "harness grasp-import: error:")) for line in err)

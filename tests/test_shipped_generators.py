@@ -8,7 +8,7 @@ from policies.generate import DiffusionGenerator
 import torch
 
 from policies import checkpoint
-from policies.shipped import FILES, ROOT, default_checkpoint, defaults, settings
+from policies.shipped import FILES, ROOT, default_checkpoint, defaults, guidance_settings, settings
 
 pytestmark = pytest.mark.skipif(not all((ROOT / f).exists() for f in FILES.values()),
                                 reason="no shipped checkpoints in this checkout")
@@ -64,7 +64,7 @@ def test_the_shipped_guided_step_lowers_the_penetration_of_penetrating_grasps(kn
     from policies.data import object_cloud
     from policies.diffusion import _guided_shift
 
-    gen = DiffusionGenerator(default_checkpoint("diffusion"), **settings("diffusion"))
+    gen = DiffusionGenerator(default_checkpoint("diffusion"), **guidance_settings())
     gf = load_grasp_file(known_good)
     q = np.array(gf.qpos)
     q[:, 12:] = np.minimum(q[:, 12:] * 1.3, gen.model.limits[3:, 1].numpy())  # fingers closed into the object
@@ -90,8 +90,8 @@ def test_the_shipped_diffusion_model_beats_its_architecture_with_random_weights(
     from policies.generate import write_grasps
 
     rates = {}
-    for label in ("shipped", "random"):
-        gen = DiffusionGenerator(default_checkpoint("diffusion"), **settings("diffusion"))
+    for label in ("shipped", "random"):  # the guided sampler alone: ranking and refinement would lift random weights
+        gen = DiffusionGenerator(default_checkpoint("diffusion"), **guidance_settings())
         if label == "random":
             torch.manual_seed(0)
             for m in gen.model.modules():
@@ -116,7 +116,7 @@ def test_cloud_guided_sampling_lowers_penetration(tmp_path):
     fk = HandKinematics(hand_description("shadow"))
     mean_mm = {}
     for label, kw in (("unguided", {"guidance": 0.0}), ("cloud", {"penetration": "cloud"})):
-        gen = DiffusionGenerator(default_checkpoint("diffusion"), **(settings("diffusion") | kw))
+        gen = DiffusionGenerator(default_checkpoint("diffusion"), **(guidance_settings() | kw))
         deepest = []
         for obj in ("box_00", "union_00"):
             pts, _ = fk.surface(torch.as_tensor(gen.generate(obj, 8, seed=1)))
