@@ -115,6 +115,11 @@ def _makers(args) -> dict:
     return {"rows": rows, "ablations": ablations}
 
 
+def held_out(objects: list[str]) -> list[str]:
+    """The ``test`` and ``novel`` objects among ``objects``: selection and tuning must not read them."""
+    return sorted(set(objects) & (set(object_names("test")) | set(object_names("novel"))))
+
+
 def _slug(name: str) -> str:
     return "".join(ch if ch.isalnum() else "_" for ch in name.replace("+", "plus")).strip("_")
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from reproduce_grasp_table import _generate, _score, _slug
+from reproduce_grasp_table import _generate, _score, _slug, held_out
 
 from harness.api import object_names
 
@@ -63,9 +63,8 @@ def main() -> None:
     if args.n_per_object < 1:
         ap.error(f"--n-per-object {args.n_per_object}: give at least 1")
     objects = list(object_names(args.split))
-    held_out = sorted(set(objects) & (set(object_names("test")) | set(object_names("novel"))))
-    if held_out:
-        ap.error(f"--split {args.split!r} holds test or novel objects ({', '.join(held_out[:3])}...); "
+    if bad := held_out(objects):
+        ap.error(f"--split {args.split!r} holds test or novel objects ({', '.join(bad[:3])}...); "
                  "select on val, and score test and novel once with scripts/reproduce_grasp_table.py")
     guided = {**guidance_settings(), "penetration": "cloud"}
     rows = {"copy": lambda objs, n, out, seed: copy_grasps(args.train, objs, n, out, seed) | {"n_grasps": n * len(objs)}}

@@ -23,6 +23,7 @@ import json
 from pathlib import Path
 
 from harness.api import evaluate_file, get_protocol, object_names
+from reproduce_grasp_table import held_out
 
 ALL_STEPS = (0, 10**9)
 DIFFUSION_GRID = [  # (tag, label, DiffusionGenerator settings)
@@ -66,9 +67,8 @@ def main() -> None:
     ap.add_argument("--write", action="store_true", help="store the picks in policies/checkpoints/defaults.json")
     args = ap.parse_args()
     objects = list(object_names(args.split))[:: args.every]
-    held_out = sorted(set(objects) & (set(object_names("test")) | set(object_names("novel"))))
-    if held_out:
-        ap.error(f"--split {args.split!r} holds test or novel objects ({', '.join(held_out[:3])}...); "
+    if bad := held_out(objects):
+        ap.error(f"--split {args.split!r} holds test or novel objects ({', '.join(bad[:3])}...); "
                  "tune on val or train48, and score test and novel once with scripts/reproduce_grasp_table.py")
     args.out.mkdir(parents=True, exist_ok=True)
 
