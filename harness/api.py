@@ -12,31 +12,31 @@ Everything here is stable; the rest of ``harness`` is internal and may change.
     the arm            arm_description, ArmDescription (joint order, limits, MJCF, collision geoms)
     clutter datasets   scene_ids, load_scene, load_problems, load_trajectories, DatasetError
                        (the scenes, problems and expert paths clutter-make writes)
-    planning           ExecConfig (execution settings: history length, success tolerance),
-                       PlannerModule (a planner with reset/act as a FrankaClutterEnv module)
+    planning           ExecConfig (execution settings: history length, success tolerance)
+    generators         write_grasps (any generator -> a grasp file; the contract in
+                       harness.grasp.generators)
+    TorchRL modules    PlannerModule (a planner as a FrankaClutterEnv module), GeneratorModule
+                       (a generator as a GraspEnv module); both take a registered name too
+    plug-ins           registry (planners and generators by name: entry points, module:factory)
+    errors             HarnessError, the base of every error harness raises on purpose
 """
 
+from harness import registry
 from harness.arm.dataset import DatasetError, load_problems, load_scene, load_trajectories, scene_ids
 from harness.arm.execute import ExecConfig
 from harness.armmodel import ArmDescription, arm_description
 from harness.contract import ARM_OBS_KEYS, GRASP_OBS_KEYS, GraspFile, InputError, load_grasp_file, validate_grasp
+from harness.envs.modules import GeneratorModule, PlannerModule
+from harness.errors import HarnessError
 from harness.grasp.evaluate import evaluate_file
+from harness.grasp.generators import write_grasps
 from harness.grasp.protocol import get_protocol
 from harness.handmodel import HandDescription, hand_description
 from harness.sim.objects import ObjectAsset, Part, expand_object_refs, object_names, resolve_object
 from harness.sim.transforms import quat_to_matrix
 
-
-def __getattr__(name: str):
-    if name == "PlannerModule":  # imported on use: it pulls in TorchRL's module base
-        from harness.envs.modules import PlannerModule
-
-        return PlannerModule
-    raise AttributeError(f"module 'harness.api' has no attribute {name!r}")
-
-
 __all__ = ["ARM_OBS_KEYS", "GRASP_OBS_KEYS", "GraspFile", "InputError", "load_grasp_file", "validate_grasp",
            "evaluate_file", "get_protocol", "HandDescription", "hand_description", "ObjectAsset", "Part",
            "expand_object_refs", "object_names", "resolve_object", "quat_to_matrix", "ArmDescription",
            "arm_description", "DatasetError", "load_problems", "load_scene", "load_trajectories", "scene_ids",
-           "ExecConfig", "PlannerModule"]
+           "ExecConfig", "PlannerModule", "GeneratorModule", "write_grasps", "registry", "HarnessError"]

@@ -3,7 +3,7 @@
 Dexterous-grasp benchmark (push tests of grasp files or TorchRL policies, a data engine
 that makes training grasps) and Franka clutter benchmark (seeded scenes with IK problems
 and OMPL expert paths; closed-loop execution of planners), with videos and reports.
-Run `harness demo` for a first look; README.md documents every command and number.
+Run `harness demo` for a first look; the documentation (docs/, `mkdocs serve`) has every command and number.
 """
 
 from __future__ import annotations
@@ -13,12 +13,9 @@ import json
 import math
 import sys
 
-from harness.arm.dataset import DatasetError
 from harness.contract import InputError
+from harness.errors import HarnessError, one_line
 from harness.parallel import BACKENDS
-from harness.ray_pool import RayTaskFailed, RayUnavailable
-from harness.results import ResumeMismatch
-from harness.sim.render import RenderError
 
 EXIT_INPUT = 2
 DEFAULT_PROTOCOL = "strict"  # harness.grasp.protocol.DEFAULT, without importing the grasp code here
@@ -64,9 +61,9 @@ def cmd_grasp_eval(args) -> int:
     from harness.grasp.evaluate import evaluate_file
 
     if (args.grasps is None) == (args.policy is None):
-        raise InputError("give either a grasp file or --policy module:factory")
+        raise InputError("give either a grasp file or --policy NAME (a registered generator) or module:factory")
     if args.policy:
-        from harness.envs.modules import load_factory
+        from harness.envs.modules import grasp_policy
         from harness.envs.score import grasps_from_policy
         from harness.sim.objects import object_names
 
@@ -74,7 +71,7 @@ def cmd_grasp_eval(args) -> int:
             objects = list(object_names(args.objects))
         except ValueError as e:
             raise InputError(str(e)) from None
-        args.grasps = grasps_from_policy(load_factory(args.policy), objects, args.n_per_object,
+        args.grasps = grasps_from_policy(grasp_policy(args.policy), objects, args.n_per_object,
                                          Path(args.out) / "policy_grasps.npz", hand=args.hand or "shadow",
                                          source=args.policy)
     summary = evaluate_file(args.grasps, args.out, _protocol(args), hand=args.hand,
@@ -120,17 +117,28 @@ def _check_grasp_gen_flags(args) -> None:
         v = getattr(args, flag)
         if v is not None and not (math.isfinite(v) and v >= 0):
             raise InputError(f"--{flag.replace('_', '-')} must be a finite number >= 0, got {v}")
-    if args.tta_steps < 0:
+    if args.tta_steps is not None and args.tta_steps < 0:
         raise InputError(f"--tta-steps must be >= 0, got {args.tta_steps}")
-    if args.generator != "diffusion" and (args.guidance is not None or args.ddim or args.rank is not None
-                                          or args.refine_steps is not None):
-        raise InputError("--guidance, --ddim, --rank and --refine-steps apply to --generator diffusion only")
 
 
 STEPS_DEFAULT = 10
+GEN_FLAGS = ("checkpoint", "train", "guidance", "attraction", "self_penetration", "penetration", "rank", "refine_steps",
+             "tta_steps")  # each given one becomes the factory's keyword argument of the same name
+
+
+def _generator_options(args) -> dict:
+    """The generator factory's keyword arguments: the flags given, then each --param."""
+    options = {f: getattr(args, f) for f in GEN_FLAGS if getattr(args, f) is not None}
+    if options.get("checkpoint") is not None:
+        options["checkpoint"] = str(options["checkpoint"])
+    if args.ddim:
+        options["ddim_steps"] = args.steps
+    return {**options, **_params(args.param)}
 
 
 def cmd_grasp_gen(args) -> int:
+    from harness import registry
+    from harness.grasp.generators import write_grasps
     from harness.sim.objects import expand_object_refs
 
     _check_grasp_gen_flags(args)
@@ -138,30 +146,8 @@ def cmd_grasp_gen(args) -> int:
         objects = expand_object_refs(args.objects)
     except ValueError as e:
         raise InputError(str(e)) from None
-    if args.generator == "copy":
-        from harness.grasp.copy import copy_grasps
-
-        if not args.train:
-            raise InputError("--generator copy needs --train GRASPS.npz (the training grasps it copies)")
-        report = copy_grasps(args.train, objects, args.n_per_object, args.out, args.seed, args.object_scale)
-    else:
-        from policies.generate import CVAEGenerator, DiffusionGenerator, write_grasps
-        from policies.shipped import default_checkpoint, settings
-
-        try:
-            ckpt = args.checkpoint or default_checkpoint(args.generator)
-            if args.generator == "diffusion":
-                kw = settings("diffusion")  # the tuned guidance; the flags given override it
-                for flag in ("guidance", "attraction", "self_penetration", "penetration", "rank", "refine_steps"):
-                    if getattr(args, flag) is not None:
-                        kw[flag] = getattr(args, flag)
-                gen = DiffusionGenerator(ckpt, ddim_steps=args.steps if args.ddim else None, **kw)
-            else:
-                gen = CVAEGenerator(ckpt, tta_steps=args.tta_steps, **({"penetration": args.penetration}
-                                                                       if args.penetration else {}))
-        except ValueError as e:  # CheckpointError too; or a bad setting
-            raise InputError(str(e)) from None
-        report = write_grasps(gen, objects, args.n_per_object, args.out, args.seed, args.object_scale)
+    gen = registry.make("generator", args.generator, _generator_options(args))
+    report = write_grasps(gen, objects, args.n_per_object, args.out, args.seed, args.object_scale)
     print(json.dumps(report, indent=2))
     return 0
 
@@ -218,13 +204,10 @@ def cmd_plan_eval(args) -> int:
         raise InputError(f"bad --param: {e}") from None
     if (args.planner is None) == (args.policy is None):
         raise InputError("give either --planner or --policy")
-    try:
-        s = evaluate_planner(args.planner or args.policy, args.scenes, args.split, args.out, config=config,
-                             workers=args.workers, problems_per_scene=args.problems_per_scene,
-                             progress=not args.quiet, planner_options=options, max_scenes=args.max_scenes,
-                             backend=backend)
-    except ValueError as e:  # a bad planner option or checkpoint (CheckpointError is a ValueError)
-        raise InputError(" ".join(str(e).split())) from None
+    s = evaluate_planner(args.planner or args.policy, args.scenes, args.split, args.out, config=config,
+                         workers=args.workers, problems_per_scene=args.problems_per_scene,
+                         progress=not args.quiet, planner_options=options, max_scenes=args.max_scenes,
+                         backend=backend)
     keys = ("n_problems", "n_invalid", "n_unstable", "success_rate", "reach_rate", "mean_steps", "collision_rate",
             "penetrating_collision_rate", "self_collision_rate", "max_penetration_mm", "max_contact_force_n", "mean_path_length_rad",
             "final_ee_position_error_mm", "planning_time_ms_per_step")
@@ -292,10 +275,22 @@ def cmd_report(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    from harness.demo import run_demo
+    from harness.demo import FULL, QUICK, run_demo
 
-    report = run_demo(args.out, workers=args.workers, progress=not args.quiet)
+    report = run_demo(args.out, workers=args.workers, progress=not args.quiet, size=QUICK if args.quick else FULL)
     print(json.dumps(report, indent=2))
+    return 0
+
+
+def cmd_plugins(args) -> int:
+    from harness import registry
+
+    for kind in registry.GROUPS:
+        for name, e in registry.registered(kind).items():
+            print(f"{kind:9s} {name:24s} {e.target:48s} {e.origin}")
+        for name, regs in registry.clashes(kind).items():
+            for e in regs:
+                print(f"{kind:9s} {name:24s} {e.target:48s} {e.origin}  (registered twice: name it by module:factory)")
     return 0
 
 
@@ -327,7 +322,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     def protocol_args(sp):
         sp.add_argument("--protocol", default=DEFAULT_PROTOCOL,
-                        help="strict (default), scenediffuser or dexgraspbench (README: the test protocols)")
+                        help="strict (default), scenediffuser or dexgraspbench (docs/protocols.md)")
         sp.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
                         help="override one protocol parameter, e.g. --param accel=1.0 (repeatable)")
         sp.add_argument("--workers", type=int, default=1, help="parallel worker processes")
@@ -336,8 +331,9 @@ def build_parser() -> argparse.ArgumentParser:
     e = sub.add_parser("grasp-eval", help="score a grasp file under a push protocol",
                        description="Push-test every grasp of a file (or of a TorchRL policy's answers) in MuJoCo and write one row per grasp and a summary: success, penetration-capped success, success at sigma levels, diversity, penetration, self-penetration. Reruns into the same --out resume.")
     e.add_argument("grasps", nargs="?", default=None, help=".npz with qpos (N, 9+J) and object (N,)")
-    e.add_argument("--policy", default=None, metavar="MODULE:FACTORY",
-                   help="score a TensorDict module instead of a file: it answers GraspEnv observations")
+    e.add_argument("--policy", default=None, metavar="NAME",
+                   help="score a policy instead of a file: a registered generator (`harness plugins`), or "
+                        "module:factory returning a generator or a TensorDict module that answers GraspEnv observations")
     e.add_argument("--objects", default="test", help="with --policy: a split (train, val, test, novel, train48, all) or names")
     e.add_argument("--n-per-object", type=int, default=8, help="with --policy: grasps asked per object")
     e.add_argument("--out", required=True, help="results directory (reruns resume)")
@@ -370,8 +366,13 @@ def build_parser() -> argparse.ArgumentParser:
                         "penetration unless --guidance 0), the cVAE baseline (with --tta-steps, test-time "
                         "adaptation), or copy (the nearest training object's grasps, unchanged), into a grasp file "
                         "that grasp-eval scores unchanged.")
-    gg.add_argument("--generator", choices=["diffusion", "cvae", "copy"], default="diffusion", help="which generator")
+    gg.add_argument("--generator", default="diffusion", metavar="NAME",
+                    help="a registered generator (diffusion, diffusion_no_guidance, cvae, cvae_tta, copy; "
+                         "`harness plugins` lists them all) or module:factory")
     gg.add_argument("--checkpoint", default=None, help="diffusion or cvae: a checkpoint (default: the shipped one)")
+    gg.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
+                    help="a keyword argument of the generator's factory (VALUE in JSON), e.g. refine_lr=0.002; "
+                         "repeatable")
     gg.add_argument("--guidance", type=float, default=None,
                     help="diffusion: the guidance scale lambda (default: the shipped model's tuned value; 0 turns it off)")
     gg.add_argument("--steps", type=int, default=STEPS_DEFAULT, help="with --ddim: the number of DDIM steps")
@@ -391,8 +392,9 @@ def build_parser() -> argparse.ArgumentParser:
                          "(default: the shipped setting; 1 keeps every draw)")
     gg.add_argument("--refine-steps", type=int, default=None,
                     help="diffusion: Adam steps on the guidance cost after sampling (default: the shipped setting)")
-    gg.add_argument("--tta-steps", type=int, default=0,
-                    help="cvae: test-time adaptation steps on the penetration cost (0: the plain cVAE)")
+    gg.add_argument("--tta-steps", type=int, default=None,
+                    help="cvae: test-time adaptation steps on the penetration cost (default: the generator's; "
+                         "cvae 0, cvae_tta the tuned number)")
     gg.add_argument("--train", default=None, help="copy: the training grasp file to copy from")
     gg.add_argument("--objects", default="test", help="splits, built-in names, mesh files and directories, mixed")
     gg.add_argument("--object-scale", type=float, default=1.0, help="scale applied to mesh files")
@@ -407,15 +409,14 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Read the grasps of a dataset format into one grasp file that grasp-eval, export-scene "
                         "and render take unchanged: the hand root and joints in this harness's convention, the objects "
                         "as the dataset ships them (convex pieces are used as they are), joints within "
-                        "--limit-tolerance of a limit clamped onto it (clamped_rad records how far). README: Scoring an "
-                        "existing dataset.")
+                        "--limit-tolerance of a limit clamped onto it (clamped_rad records how far); docs/datasets.md has the details.")
     gi.add_argument("--format", required=True, choices=["dexgraspnet", "multidex", "multidex-ur", "dexgraspbench", "bodex"],
                     help="the source format")
     gi.add_argument("sources", nargs="+", metavar="SRC", help="source files, or directories of them")
-    gi.add_argument("--meshes", default=None, metavar="DIR", help="where the objects are (each format's default: README)")
+    gi.add_argument("--meshes", default=None, metavar="DIR", help="where the objects are (each format's default: docs/datasets.md)")
     gi.add_argument("--limit-tolerance", type=float, default=None, metavar="RAD",
                     help="joints at most this far past a limit are clamped onto it, farther ones make the row invalid "
-                         "(default 0.3: README)")
+                         "(default 0.3: docs/datasets.md)")
     gi.add_argument("--stage", default=None, choices=["grasp", "pregrasp", "squeeze"],
                     help="dexgraspbench and bodex: which stored stage to import (default grasp)")
     gi.add_argument("--out", required=True, help="output grasp file (.npz)")
@@ -449,12 +450,14 @@ def build_parser() -> argparse.ArgumentParser:
     c.set_defaults(fn=cmd_clutter_make)
 
     pe = sub.add_parser("plan-eval", help="score a planner by closed-loop execution",
-                        description="Run a planner (built in, module:factory, or a TensorDict policy) on every problem of a split in closed loop and write one row per problem and a summary: success (reached, no collision), reach rate, collisions, steps, path length. Reruns resume.")
+                        description="Run a planner (a registered name, module:factory, or a TensorDict policy) on every problem of a split in closed loop and write one row per problem and a summary: success (reached, no collision), reach rate, collisions, steps, path length. Reruns resume.")
     pe.add_argument("--planner", default=None,
-                    help="l2, goal, ompl, replay, diffusion, diffusion_no_guidance, bc, or module:factory")
+                    help="a registered planner (l2, goal, ompl, replay, diffusion, diffusion_no_guidance, bc; "
+                         "`harness plugins` lists them all) or module:factory")
     pe.add_argument("--checkpoint", default=None, help="diffusion/bc: a checkpoint other than the shipped one")
     pe.add_argument("--policy", default=None, metavar="MODULE:FACTORY",
-                    help="a TensorDict module honouring the FrankaClutterEnv keys (harness.contract)")
+                    help="module:factory returning a TensorDict module honouring the FrankaClutterEnv keys "
+                         "(harness.contract); the same as --planner")
     pe.add_argument("--scenes", required=True, help="dataset directory from clutter-make")
     pe.add_argument("--split", default="test", help="train, test or all")
     pe.add_argument("--out", required=True, help="results directory (reruns resume)")
@@ -476,7 +479,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--hand", choices=["shadow", "panda-gripper"], default=None, help="grasps: the hand (default: the file's)")
     r.add_argument("--scenes", default=None, help="plans: dataset directory")
     r.add_argument("--problems", default="0/0", help="plans: SCENE/PROBLEM[,...]")
-    r.add_argument("--planner", default="l2", help="plans: l2, ompl, replay or module:factory")
+    r.add_argument("--planner", default="l2", help="plans: a registered planner or module:factory")
     r.add_argument("--camera", default="corner", choices=["front", "side", "top", "corner"], help="view point")
     r.add_argument("--out", required=True, help="video file, .mp4 or .gif")
     protocol_args(r)
@@ -503,15 +506,25 @@ def build_parser() -> argparse.ArgumentParser:
     rp.set_defaults(fn=cmd_report)
 
     dm = sub.add_parser("demo", help="first look: score data-engine grasps and the l2/ompl planners on built-in "
-                                     "data, render a push test and a plan, write a report (about 15 s)",
+                                     "data, render a push test and a plan, write a report (about 144 s on 2 cores)",
                         description="A first look, on built-in data with nothing downloaded: make data-engine grasps "
                         "on three test objects and score them, make a small clutter set and score the l2 and ompl "
                         "planners on it, render one push test and one plan (skipped with a note when no GL library "
                         "loads), and write OUT/report.html. Reruns resume.")
     dm.add_argument("--out", default="results/demo", help="results directory (reruns resume)")
     dm.add_argument("--workers", type=int, default=2, help="parallel worker processes")
+    dm.add_argument("--quick", action="store_true",
+                    help="the same steps on one object, two grasps per generator and two scenes (seconds, not minutes; "
+                         "what the test suite runs)")
     dm.add_argument("--quiet", action="store_true", help="no progress bars")
     dm.set_defaults(fn=cmd_demo)
+
+    pl = sub.add_parser("plugins", help="list the registered planners and grasp generators, and where each comes from",
+                        description="List every planner and grasp generator a name resolves to: harness's built-in "
+                        "ones and the entry points (groups harness.planners and harness.generators) of every "
+                        "installed package, this project's learned models among them. Columns: kind, name, "
+                        "module:factory, origin.")
+    pl.set_defaults(fn=cmd_plugins)
 
     o = sub.add_parser("objects", help="list the built-in objects and their split",
                        description="List the built-in objects: name, split (train, val, test, novel, or - for a novel candidate the split left out) and their convex parts.")
@@ -523,9 +536,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.fn(args)
-    except (InputError, ResumeMismatch, DatasetError, RenderError, RayUnavailable, RayTaskFailed, ValueError) as e:
-        message = " ".join(str(e).split())  # one line, whatever the exception held
-        print(f"harness {args.cmd}: error: {message}", file=sys.stderr)
+    except (HarnessError, ValueError) as e:
+        print(f"harness {args.cmd}: error: {one_line(e)}", file=sys.stderr)
         return EXIT_INPUT
 
 

@@ -36,12 +36,12 @@ Results directory
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
-from harness.sim.hands import HandSpec, get_hand
+from harness.errors import HarnessError
+from harness.sim.hands import HandSpec
 from harness.sim.transforms import rot6d_error
 
 GRASP_OBS_KEYS = ("cloud", "object_id", "episode", "hand", "object")
@@ -50,7 +50,7 @@ ROT6D_TOL = 1e-3
 LIMIT_TOL = 1e-6
 
 
-class InputError(Exception):
+class InputError(HarnessError):
     """An input that cannot be used at all (the CLI exits with code 2)."""
 
 
@@ -108,13 +108,6 @@ def load_grasp_file(path: str | Path) -> GraspFile:
     )
 
 
-@lru_cache(maxsize=None)
-def joint_limits(hand_name: str) -> np.ndarray:
-    hand = get_hand(hand_name)
-    m = hand.build().compile()
-    return np.array([m.joint(n).range for n in hand.joint_names])
-
-
 def validate_grasp(hand: HandSpec, q: np.ndarray) -> str | None:
     """Return why ``q`` is not a valid grasp vector for ``hand``, or None."""
     if q.shape != (hand.dim,):
@@ -125,7 +118,7 @@ def validate_grasp(hand: HandSpec, q: np.ndarray) -> str | None:
     err = rot6d_error(q[3:9])
     if err > ROT6D_TOL:
         return f"rot6d is not orthonormal (error {err:.3g} > {ROT6D_TOL}): columns 3:9 must be two orthonormal vectors"
-    lim = joint_limits(hand.name)
+    lim = hand.joint_limits
     joints = q[9:]
     out = np.flatnonzero((joints < lim[:, 0] - LIMIT_TOL) | (joints > lim[:, 1] + LIMIT_TOL))
     if len(out):

@@ -1,9 +1,9 @@
 """``harness demo``: the main job, on built-in data, with nothing downloaded.
 
 It scores what ships today: the data-engine grasps on three built-in test objects, the
-shipped generators on the same objects (the diffusion model with and without guidance, and
-the cVAE; ``policies.shipped``), and the ``l2`` and ``ompl`` planners with the shipped learned
-ones (the diffusion planner and BC; ``policies.plan``) on a small seeded clutter set; then it
+registered generators on the same objects (``DEMO_GENERATORS``: the diffusion model with and
+without guidance, and the cVAE), and the ``l2`` and ``ompl`` planners with the learned ones
+(``DEMO_PLANNERS``: the diffusion planner and BC) on a small seeded clutter set; then it
 renders one push test and one plan and writes the report, whose first tables compare every
 grasp source and every planner. Every step resumes. With no GL library the videos are
 skipped, with one line saying why, and everything else is still done.
@@ -19,47 +19,75 @@ skipped, with one line saying why, and everything else is still done.
 from __future__ import annotations
 
 import json
+import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
-DEMO_OBJECTS = ["box_04", "union_03", "convex_03"]
-GEN_PER_OBJECT = 8
-LEARNED_PER_SCENE = 1  # problems per test scene for the learned planners (they plan at every step)
+from harness.errors import HarnessError, one_line
 
 
-def _generators() -> dict:
-    """The shipped generators, by report name; none when no checkpoint is shipped."""
-    from policies.checkpoint import CheckpointError
-    from policies.generate import CVAEGenerator, DiffusionGenerator
-    from policies.shipped import default_checkpoint, settings
+@dataclass(frozen=True)
+class DemoSize:
+    """How much the demo does: the objects and grasps of the grasp half, the scenes and
+    problems of the arm half (``FULL``, the default; ``QUICK``, the same steps in seconds)."""
 
-    try:
-        diffusion, cvae = default_checkpoint("diffusion"), default_checkpoint("cvae")
-    except CheckpointError:
-        return {}
-    return {
-        "diffusion_guided": lambda: DiffusionGenerator(diffusion, **settings("diffusion")),
-        "diffusion_no_guidance": lambda: DiffusionGenerator(diffusion),
-        "cvae": lambda: CVAEGenerator(cvae),
-    }
-
-
-def _learned_planners() -> tuple[str, ...]:
-    """The shipped learned planners (``policies.plan``); none when no checkpoint is shipped."""
-    from policies.plan import FILES, ROOT
-
-    return tuple(name for name, f in FILES.items() if (ROOT / f).exists())
+    objects: tuple[str, ...]
+    candidates_per_object: int  # the data engine's tries per object
+    gen_per_object: int  # grasps each generator samples per object
+    n_scenes: int
+    n_test: int
+    trajectories_per_scene: int
+    learned_per_scene: int  # problems per test scene for the learned planners (they plan at every step)
+    max_steps: int = 300  # plan-eval's planning steps per episode
+    video_every: int = 4  # render every k-th physics step of the push test, planning step of the plan
+    video_size: tuple[int, int] = (320, 240)
 
 
-def run_demo(out: str | Path = "results/demo", workers: int = 2, progress: bool = True) -> dict:
+FULL = DemoSize(("box_04", "union_03", "convex_03"), 10, 8, 4, 2, 5, 1, video_every=1)
+QUICK = DemoSize(("box_04",), 4, 2, 2, 1, 1, 1, max_steps=30, video_every=8, video_size=(160, 120))
+DEMO_OBJECTS = list(FULL.objects)
+
+
+DEMO_GENERATORS = ("diffusion", "diffusion_no_guidance", "cvae")  # registered names (harness.registry)
+DEMO_PLANNERS = ("l2", "ompl", "diffusion", "diffusion_no_guidance", "bc")
+REFERENCE_PLANNERS = ("l2", "ompl")  # cheap per step: every problem of the set; the others one per scene
+
+
+def _registered(kind: str, names: tuple[str, ...]) -> list[str]:
+    """The registered ones among ``names``; each left out gets a line saying so."""
+    from harness import registry
+
+    known = registry.registered(kind)
+    for name in names:
+        if name not in known:
+            print(f"harness demo: {kind} {name} skipped: not registered (`harness plugins`)", file=sys.stderr)
+    return [n for n in names if n in known]
+
+
+def _available(kind: str, names: tuple[str, ...]) -> dict:
+    """The registered ones among ``names``, built; one that cannot be built (its checkpoint not
+    shipped, say) is left out with a line saying why."""
+    from harness import registry
+
+    out = {}
+    for name in _registered(kind, names):
+        try:
+            out[name] = registry.make(kind, name)
+        except HarnessError as e:
+            print(f"harness demo: {kind} {name} skipped: {one_line(e)}", file=sys.stderr)
+    return out
+
+
+def run_demo(out: str | Path = "results/demo", workers: int = 2, progress: bool = True,
+             size: DemoSize = FULL) -> dict:
     from harness.arm.dataset import load_dataset, make_dataset
     from harness.arm.evaluate import evaluate_planner
+    from harness.arm.execute import ExecConfig
     from harness.grasp.evaluate import evaluate_file
     from harness.grasp.protocol import get_protocol
     from harness.grasp.synth import stats_path_for, synthesize
     from harness.report import write_report
-    import sys
-
     from harness.sim.render import RenderError, check_gl
 
     try:
@@ -72,32 +100,43 @@ def run_demo(out: str | Path = "results/demo", workers: int = 2, progress: bool 
     t0 = time.perf_counter()
     protocol = get_protocol()
     grasps = out / "data" / "test_grasps.npz"
-    synthesize(DEMO_OBJECTS, 10, grasps, protocol=protocol, workers=workers, progress=progress)
+    objects = list(size.objects)
+    synthesize(objects, size.candidates_per_object, grasps, protocol=protocol, workers=workers, progress=progress)
     g = evaluate_file(grasps, out / "grasp", protocol, workers=workers, progress=progress)
-    from policies.generate import write_grasps
+    from harness.grasp.generators import write_grasps
 
     generated = {}
-    for name, make in _generators().items():
+    for name, gen in _available("generator", DEMO_GENERATORS).items():
         path = out / "data" / f"gen_{name}.npz"
         if not path.exists():
-            write_grasps(make(), DEMO_OBJECTS, GEN_PER_OBJECT, path, seed=0)
+            write_grasps(gen, objects, size.gen_per_object, path, seed=0)
         generated[name] = evaluate_file(path, out / f"gen_{name}", protocol, workers=workers, progress=progress)
     scenes = out / "data" / "clutter"
-    make_dataset(scenes, n_scenes=4, n_test=2, trajectories_per_scene=5, workers=workers, progress=progress)
-    learned = _learned_planners()
-    plans = {p: evaluate_planner(p, scenes, "test", out / f"plan_{p}", workers=workers, progress=progress,
-                                 problems_per_scene=LEARNED_PER_SCENE if p in learned else None)
-             for p in ("l2", "ompl", *learned)}
+    make_dataset(scenes, n_scenes=size.n_scenes, n_test=size.n_test, trajectories_per_scene=size.trajectories_per_scene,
+                 workers=workers, progress=progress)
+    config = ExecConfig(max_steps=size.max_steps)
+    plans = {}
+    for p in _registered("planner", DEMO_PLANNERS):
+        try:
+            plans[p] = evaluate_planner(p, scenes, "test", out / f"plan_{p}", config=config, workers=workers,
+                                        progress=progress,
+                                        problems_per_scene=None if p in REFERENCE_PLANNERS else size.learned_per_scene)
+        except HarnessError as e:  # a learned planner whose checkpoint is not shipped, say
+            if p in REFERENCE_PLANNERS:
+                raise
+            print(f"harness demo: planner {p} skipped: {one_line(e)}", file=sys.stderr)
     videos = out / "videos"
     if videos_skipped is None:
         from harness.video import render_grasps, render_plans
 
         try:
             if not (videos / "grasp_push.mp4").exists():
-                render_grasps(grasps, [0], videos / "grasp_push.mp4", protocol)
+                render_grasps(grasps, [0], videos / "grasp_push.mp4", protocol, size=size.video_size,
+                              every=4 * size.video_every)
             if not (videos / "plan_ompl.mp4").exists():
                 first = load_dataset(scenes)["split"]["test"][0]
-                render_plans(scenes, [(first, 0)], "ompl", videos / "plan_ompl.mp4")
+                render_plans(scenes, [(first, 0)], "ompl", videos / "plan_ompl.mp4", config=config,
+                             size=size.video_size, every=size.video_every)
         except RenderError as e:  # the library loads but no GL context can be made
             videos_skipped = str(e)
             print(f"harness demo: videos skipped: {e}", file=sys.stderr)

@@ -40,16 +40,18 @@ from collections.abc import Callable, Iterable, Iterator
 from itertools import islice
 from typing import NamedTuple
 
+from harness.errors import HarnessError
+
 INSTALL = 'pip install -e ".[ray]"'
 QUEUE_DEPTH = 2
 PROBE_TIMEOUT_S = 5.0
 
 
-class RayUnavailable(RuntimeError):
+class RayUnavailable(HarnessError, RuntimeError):
     """Ray is not installed, or its cluster cannot be reached."""
 
 
-class RayTaskFailed(RuntimeError):
+class RayTaskFailed(HarnessError, RuntimeError):
     """Ray could not finish a task: its worker died on every try (a crash in the simulator, a
     lost node), or Ray itself failed (the object store, a worker that would not start)."""
 

@@ -13,9 +13,11 @@ except ImportError:  # not POSIX: no folder lock
 
 import numpy as np
 
+from harness.errors import HarnessError
 
-class ResumeMismatch(Exception):
-    pass
+
+class ResumeMismatch(HarnessError):
+    """A results folder that holds rows of another run (other inputs or settings)."""
 
 
 class StoreBusy(ResumeMismatch):

@@ -17,24 +17,24 @@ def render_grasps(grasps: str | Path, rows: list[int], out: str | Path, protocol
                   view: str = "corner", size: tuple[int, int] = (320, 240), every: int = 4, fps: int = 25) -> Path:
     """The push test of each chosen row, with the push direction and displacement overlaid."""
     from harness.contract import InputError, load_grasp_file, validate_grasp
-    from harness.grasp.evaluate import scene_for
     from harness.grasp.physics import protocol_model
     from harness.grasp.protocol import DIRECTIONS
     from harness.grasp.push_test import direction_vector, push_test
     from harness.sim.hands import get_hand
+    from harness.sim.scene import scene_for
 
     check_video_path(out)
     gf = load_grasp_file(grasps)
-    hand_name = hand or gf.hand or "shadow"
+    spec = get_hand(hand or gf.hand or "shadow")
     frames: list[np.ndarray] = []
     for i in rows:
         if not 0 <= i < len(gf.qpos):
             raise InputError(f"row {i} is not in {grasps} ({len(gf.qpos)} rows)")
         q, obj = gf.qpos[i], gf.objects[i]
-        err = validate_grasp(get_hand(hand_name), q)
+        err = validate_grasp(spec, q)
         if err:
             raise InputError(f"row {i}: {err}")
-        scene, _ = scene_for(hand_name, obj, gf.scales[i])
+        scene, _ = scene_for(spec, obj, gf.scales[i])
         cam = camera(GRASP_CAMERAS[view])
         count = [0]
         with Renderer(scene.model, *size) as r:
@@ -57,11 +57,13 @@ def render_grasps(grasps: str | Path, rows: list[int], out: str | Path, protocol
 
 
 def render_plans(scenes: str | Path, problems: list[tuple[int, int]], planner_name: str, out: str | Path,
-                 config=None, view: str = "corner", size: tuple[int, int] = (320, 240), fps: int = 20) -> Path:
-    """The closed-loop execution of each chosen problem, with the goal and step count overlaid."""
-    from harness.arm.dataset import DatasetError, load_problems, load_scene, load_trajectories
-    from harness.arm.evaluate import resolve_planner
-    from harness.arm.execute import Episode, ExecConfig, Executor
+                 config=None, view: str = "corner", size: tuple[int, int] = (320, 240), fps: int = 20,
+                 every: int = 1) -> Path:
+    """The closed-loop execution of each chosen problem, with the goal and step count overlaid
+    (every ``every``-th planning step), then its end held for a second."""
+    from harness.arm.dataset import load_episodes
+    from harness.arm.execute import ExecConfig, Executor
+    from harness.arm.planners import resolve_planner
     from harness.arm.scene import ArmModel
 
     check_video_path(out)
@@ -69,21 +71,20 @@ def render_plans(scenes: str | Path, problems: list[tuple[int, int]], planner_na
     planner = resolve_planner(planner_name)
     frames: list[np.ndarray] = []
     for sid, k in problems:
-        scene, cloud = load_scene(scenes, sid)
-        ps, paths = load_problems(scenes, sid), load_trajectories(scenes, sid)
-        if not 0 <= k < len(ps):
-            raise DatasetError(f"scene {sid} has no problem {k} ({len(ps)} problems)")
-        p = ps[k]
-        ex = Executor(ArmModel.build(scene), config)
+        episode = load_episodes(scenes, sid, [k])[0]
+        p = episode.problem
+        ex = Executor(ArmModel.build(episode.scene), config)
         cam = camera(ARM_CAMERAS[view])
         goal = [(p.goal_pose[:3], 0.025, (0.1, 0.9, 0.2, 0.7))]
         with Renderer(ex.arm.model, *size) as r:
             def shoot(e, extra=""):
+                if e.steps % every and not extra:
+                    return
                 err = np.linalg.norm(e.q() - p.q_goal)
                 frames.append(r.render(e.data, cam, spheres=goal, text=[
                     f"scene {sid} problem {k}  {planner_name}", f"step {e.steps}/{config.max_steps}",
                     f"|q - q_goal| = {err:.3f} rad {extra}"]))
-            row = ex.run(Episode(scene, p, cloud, paths[k] if k < len(paths) else None), planner, on_step=shoot)
-            for _ in range(fps):
-                shoot(ex, f"[{row['status']}{', collision' if row['collision'] else ''}]")
+            row = ex.run(episode, planner, on_step=shoot)
+            shoot(ex, f"[{row['status']}{', collision' if row['collision'] else ''}]")
+            frames += [frames[-1]] * (fps - 1)
     return write_video(out, frames, fps)

@@ -1,13 +1,16 @@
-"""Grasp generators and baselines as TensorDict modules: the SceneDiffuser DDPM and the cVAE.
+"""The learned models: grasp generators and arm planners, with their training.
 
-They depend only on ``harness.api`` (a test parses every import). Kept apart, as in
-diffusion_policy:
+They build on ``harness.api`` alone (a test parses every import), and reach the benchmark
+through harness's registry: ``policies.shipped`` holds the factories that this project's
+``pyproject.toml`` registers, like any other package's plug-ins. By role, as in diffusion_policy:
 
-    model     networks (PointNet tokens, the pose denoiser), grasp_diffusion, cvae;
-              diffusion (schedules, posterior, DDPM/DDIM samplers, the guidance hook);
-              kinematics (torch FK of either hand from its MJCF); guidance (phi_o and the
-              extra terms)
-    policy    generate (DiffusionGenerator, CVAEGenerator, write_grasps, GeneratorModule);
-              shipped (the checkpoints in policies/checkpoints/ and their tuned settings)
-    training  train (``python -m policies.train``), data, checkpoint
+    common/     the diffusion core (schedules, DDPM/DDIM samplers, the guidance hook), the
+                networks (PointNet tokens, denoisers), torch kinematics of the hands and the
+                arm, the training loop, checkpoints
+    grasp/      the SceneDiffuser grasp DDPM and the cVAE baseline (models, build), their data,
+                guidance, refinement, the generators, and training (``python -m policies.grasp.train``)
+    arm/        the trajectory diffusion planner and the BC baseline (models, build), their
+                data, guidance, the planners, and training (``python -m policies.arm.train``)
+    shipped     the shipped checkpoints (``checkpoints/``), their tuned settings
+                (``checkpoints/defaults.json``) and the registered factories
 """

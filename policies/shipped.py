@@ -1,14 +1,20 @@
-"""The checkpoints shipped in ``policies/checkpoints/`` and their tuned settings.
+"""The shipped checkpoints, their tuned settings, and the factories harness's registry names.
 
-``defaults.json`` beside them records, for each generator, its checkpoint file and the
-settings chosen by ``scripts/tune_generators.py`` on a slice of the training objects (the
-diffusion model's guidance scale and window, the cVAE's adaptation steps), with the commands
-that made them.
+``checkpoints/`` holds the trained models (``FILES``); ``checkpoints/defaults.json`` records,
+for each, the settings picked on training data (``scripts/tune_generators.py``,
+``scripts/select_generator.py``, ``scripts/tune_planner.py``) with the commands that trained
+and tuned it. This is the one place that reads either.
 
-The factories ``diffusion``, ``diffusion_no_guidance``, ``cvae`` and ``cvae_tta`` return the
-shipped generators as TensorDict modules for ``GraspEnv``:
+The factories are registered in ``pyproject.toml`` (entry points ``harness.generators`` and
+``harness.planners``) and return plain objects that harness wraps:
 
-    harness grasp-eval --policy policies.shipped:diffusion --objects test --n-per-object 64 --out R
+    generators  grasp_diffusion (guided, rank + refine, as tuned), grasp_diffusion_no_guidance,
+                grasp_cvae, grasp_cvae_tta (test-time adaptation, as tuned)
+    planners    arm_diffusion (guided, as tuned), arm_diffusion_no_guidance, arm_bc
+
+Each takes ``checkpoint`` (default: the shipped file) and keyword arguments that override the
+shipped settings, e.g. ``harness grasp-gen --generator diffusion --param rank=1`` or
+``harness plan-eval --planner diffusion --param ddim_steps=10``.
 """
 
 from __future__ import annotations
@@ -16,10 +22,17 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from policies.checkpoint import CheckpointError
+from policies.common.checkpoint import CheckpointError
 
 ROOT = Path(__file__).resolve().parent / "checkpoints"
-FILES = {"diffusion": "grasp_diffusion.pt", "cvae": "grasp_cvae.pt"}
+FILES = {"diffusion": "grasp_diffusion.pt", "cvae": "grasp_cvae.pt",
+         "arm_diffusion": "arm_diffusion.pt", "arm_bc": "arm_bc.pt"}
+TRAIN = {"diffusion": "python -m policies.grasp.train", "cvae": "python -m policies.grasp.train",
+         "arm_diffusion": "python -m policies.arm.train", "arm_bc": "python -m policies.arm.train"}
+SETTINGS = {"diffusion": ("guidance", "window", "clip", "form", "dims", "attraction", "self_penetration", "penetration",
+                          "rank", "refine_steps", "refine_lr"),
+            "cvae": ("tta_steps",)}
+AFTER_SAMPLING = ("rank", "refine_steps", "refine_lr")  # the steps after the guided sampler (policies.grasp.refine)
 
 
 def defaults() -> dict:
@@ -27,54 +40,82 @@ def defaults() -> dict:
     return json.loads(path.read_text()) if path.exists() else {}
 
 
-SETTINGS = {"diffusion": ("guidance", "window", "clip", "form", "dims", "attraction", "self_penetration", "penetration",
-                          "rank", "refine_steps", "refine_lr"),
-            "cvae": ("tta_steps",)}
+def _tuples(d: dict) -> dict:
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
 
 
-def settings(generator: str) -> dict:
-    """The tuned keyword arguments of the generator's class (``DiffusionGenerator``,
-    ``CVAEGenerator``), from ``defaults.json``; empty when nothing is tuned."""
-    d = defaults().get(generator, {})
-    return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items() if k in SETTINGS[generator]}
-
-
-AFTER_SAMPLING = ("rank", "refine_steps", "refine_lr")  # policies.refine's steps, on the guided samples
+def settings(model: str) -> dict:
+    """The tuned keyword arguments of a shipped model's class, from ``defaults.json``; empty when
+    nothing is tuned. ``model``: ``diffusion``, ``cvae`` (grasps), ``arm_diffusion``, ``arm_bc``."""
+    d = defaults().get(model, {})
+    if model.startswith("arm_"):
+        return _tuples(d.get("settings", {}))
+    return _tuples({k: v for k, v in d.items() if k in SETTINGS[model]})
 
 
 def guidance_settings() -> dict:
-    """The shipped diffusion settings without ranking and refinement: the guided sampler alone."""
+    """The shipped grasp diffusion settings without ranking and refinement: the guided sampler alone."""
     return {k: v for k, v in settings("diffusion").items() if k not in AFTER_SAMPLING}
 
 
-def default_checkpoint(generator: str) -> str:
-    path = ROOT / FILES[generator]
+def default_checkpoint(model: str) -> str:
+    """The shipped checkpoint file of ``model`` (a key of ``FILES``)."""
+    path = ROOT / FILES[model]
     if not path.exists():
-        raise CheckpointError(f"no {generator} checkpoint is shipped yet ({path}); train one with "
-                              "python -m policies.train and pass --checkpoint")
+        raise CheckpointError(f"no {model} checkpoint is shipped yet ({path}); train one with {TRAIN[model]} "
+                              "and pass --checkpoint")
     return str(path)
 
 
-def diffusion():
-    """The shipped diffusion generator, guided at its tuned settings, as a GraspEnv module."""
-    from policies.generate import DiffusionGenerator, GeneratorModule
-
-    return GeneratorModule(DiffusionGenerator(default_checkpoint("diffusion"), **settings("diffusion")))
+def is_shipped(model: str) -> bool:
+    return (ROOT / FILES[model]).exists()
 
 
-def diffusion_no_guidance():
-    from policies.generate import DiffusionGenerator, GeneratorModule
+def grasp_diffusion(checkpoint: str | None = None, **overrides):
+    """The grasp diffusion generator at its shipped settings (guided, ranked, refined)."""
+    from policies.grasp.generate import DiffusionGenerator
 
-    return GeneratorModule(DiffusionGenerator(default_checkpoint("diffusion")))
-
-
-def cvae():
-    from policies.generate import CVAEGenerator, GeneratorModule
-
-    return GeneratorModule(CVAEGenerator(default_checkpoint("cvae")))
+    return DiffusionGenerator(checkpoint or default_checkpoint("diffusion"), **{**settings("diffusion"), **overrides})
 
 
-def cvae_tta():
-    from policies.generate import CVAEGenerator, GeneratorModule
+def grasp_diffusion_no_guidance(checkpoint: str | None = None, **overrides):
+    """The grasp diffusion model alone: no guidance, no ranking, no refinement."""
+    from policies.grasp.generate import DiffusionGenerator
 
-    return GeneratorModule(CVAEGenerator(default_checkpoint("cvae"), **settings("cvae")))
+    return DiffusionGenerator(checkpoint or default_checkpoint("diffusion"), **overrides)
+
+
+def grasp_cvae(checkpoint: str | None = None, **overrides):
+    """The cVAE baseline, plain (no test-time adaptation unless ``tta_steps`` is given)."""
+    from policies.grasp.generate import CVAEGenerator
+
+    return CVAEGenerator(checkpoint or default_checkpoint("cvae"), **overrides)
+
+
+def grasp_cvae_tta(checkpoint: str | None = None, **overrides):
+    """The cVAE baseline with test-time adaptation at its tuned number of steps."""
+    from policies.grasp.generate import CVAEGenerator
+
+    return CVAEGenerator(checkpoint or default_checkpoint("cvae"), **{**settings("cvae"), **overrides})
+
+
+def arm_diffusion(checkpoint: str | None = None, **overrides):
+    """The trajectory diffusion planner at its shipped settings (planning by inpainting, guided)."""
+    from policies.arm.plan import DiffusionPlanner
+
+    return DiffusionPlanner(checkpoint or default_checkpoint("arm_diffusion"), **{**settings("arm_diffusion"), **overrides})
+
+
+def arm_diffusion_no_guidance(checkpoint: str | None = None, **overrides):
+    """The trajectory diffusion planner with its guidance off (the model alone)."""
+    from policies.arm.plan import DiffusionPlanner
+
+    return DiffusionPlanner(checkpoint or default_checkpoint("arm_diffusion"),
+                            **{**settings("arm_diffusion"), "planning_scale": 0.0, "collision_scale": 0.0, **overrides})
+
+
+def arm_bc(checkpoint: str | None = None, **overrides):
+    """The behaviour-cloning planner."""
+    from policies.arm.plan import BCPlanner
+
+    return BCPlanner(checkpoint or default_checkpoint("arm_bc"), **overrides)

@@ -122,10 +122,10 @@ def engine_grasps(objects: list[Path], work: Path, per_pair: int, workers: int) 
 
 def add_violations(dataset: Path, seed: int = 0) -> dict:
     """Push joints near a limit past it, in DexGraspNet's pattern (see the module)."""
-    from harness.contract import joint_limits
     from harness.formats.conventions import CANONICAL_JOINTS, FINGER_JOINTS
+    from harness.sim.hands import SHADOW
 
-    lim = {n: r for n, r in zip(CANONICAL_JOINTS, joint_limits("shadow"))}
+    lim = {n: r for n, r in zip(CANONICAL_JOINTS, SHADOW.joint_limits)}
     rng = np.random.default_rng(seed)
     excess_all, n_rows, n_violating = [], 0, 0
     for f in sorted(dataset.glob("*.npy")):

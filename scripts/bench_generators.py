@@ -19,7 +19,7 @@ import torch
 
 
 def main() -> None:
-    from policies.generate import CVAEGenerator, DiffusionGenerator
+    from policies.grasp.generate import CVAEGenerator, DiffusionGenerator
     from policies.shipped import default_checkpoint, guidance_settings, settings
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -21,12 +21,13 @@ import mujoco
 import numpy as np
 
 from harness.contract import load_grasp_file
-from harness.grasp.evaluate import evaluate_file, scene_for
+from harness.grasp.evaluate import evaluate_file
 from harness.grasp.physics import protocol_model
 from harness.grasp.protocol import DEFAULT, get_protocol
 from harness.grasp.squeeze import closing
 from harness.grasp.synth import synthesize
 from harness.parallel import run_together
+from harness.sim.scene import scene_for
 
 
 def _bare_loop(path: str, indices: list[int], protocol_name: str, barrier, out) -> None:

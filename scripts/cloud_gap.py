@@ -1,8 +1,8 @@
 """How far the cloud's penetration (what guidance, ranking and refinement read) is from the
-metric's exact one, on the hand surface points of the grasps in a file (issue 21).
+metric's exact one, on the hand surface points of the grasps in a file.
 
 For each grasp: the hand's surface points by torch forward kinematics, their depth under the
-object's observed cloud (``policies.guidance.CloudDepth``, 2,048 points with normals, the
+object's observed cloud (``policies.grasp.guidance.CloudDepth``, 2,048 points with normals, the
 ``GraspEnv`` observation) and their exact depth inside the object's convex parts
 (``ObjectDepth``, the metric's geometry). Reports, in mm, the gap between the deepest point
 by each, and the gap per point over the points inside by either.
@@ -19,9 +19,9 @@ import numpy as np
 import torch
 
 from harness.api import hand_description, load_grasp_file, resolve_object
-from policies.generate import observation
-from policies.guidance import CloudDepth, ObjectDepth
-from policies.kinematics import HandKinematics
+from policies.common.kinematics import HandKinematics
+from policies.grasp.generate import observation
+from policies.grasp.guidance import CloudDepth, ObjectDepth
 
 
 def main() -> None:

@@ -4,7 +4,7 @@
         [--log-dir results/torchrl] [--ray]
 
 ``--env clutter`` (default) runs ``PlannerModule("l2")`` on ``FrankaClutterEnv``; ``--env
-grasp`` runs the shipped guided diffusion generator (``policies.shipped:diffusion``) on
+grasp`` runs the shipped guided diffusion generator (the registered ``diffusion``) on
 ``GraspEnv`` over the test objects, one frame an episode. The collector is
 ``MultiSyncCollector`` (``Collector`` with --workers 1; with ``--ray``, TorchRL's
 ``RayCollector`` with --workers remote collectors on a local Ray instance, in sync mode, ``pip
@@ -48,9 +48,9 @@ def make_grasp_env(seed: int = 0, worker: int = 0, workers: int = 1):
 
 
 def make_grasp_policy():
-    from policies.shipped import diffusion
+    from harness.api import GeneratorModule
 
-    return diffusion()
+    return GeneratorModule("diffusion")
 
 
 def clutter_metrics(batch) -> dict:
@@ -107,8 +107,8 @@ def main() -> None:
     # it start a weight-sync scheme that deadlocks at interpreter exit.
     if args.ray:
         try:
-            from torchrl.collectors.distributed import RayCollector
             import ray  # noqa: F401
+            from torchrl.collectors.distributed import RayCollector
         except ImportError:
             raise SystemExit('--ray needs Ray: pip install -e ".[ray]"') from None
         # Each remote collector builds its own policy from the factory: no weights to sync.

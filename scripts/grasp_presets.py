@@ -21,11 +21,10 @@ Every evaluation is a ``grasp-eval`` result folder under ``--out``, so a killed 
 from __future__ import annotations
 
 import argparse
-import json
-from pathlib import Path
-
 import hashlib
+import json
 import sys
+from pathlib import Path
 
 from harness.contract import InputError, load_grasp_file
 from harness.grasp.evaluate import evaluate_file

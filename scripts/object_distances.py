@@ -24,7 +24,6 @@ from tqdm import tqdm
 from harness.sim.objects import NOVEL_FAMILIES, NOVEL_PER_FAMILY, _novel_specs, builtin_objects, builtin_split
 from harness.sim.shape_distance import ShapeCloud, nearest, novel_threshold_mm
 
-
 HEADROOM_MM = 0.1  # so that a recomputation elsewhere (tests/test_objects.py) cannot flip a kept object
 
 

@@ -26,8 +26,8 @@ import numpy as np
 
 from harness.arm.collision import CollisionChecker
 from harness.arm.dataset import load_problems, load_scene, make_dataset, scene_dir, scene_ids
-from harness.arm.expert import path_is_valid
 from harness.arm.evaluate import evaluate_planner
+from harness.arm.expert import path_is_valid
 from harness.arm.problems import ProblemConfig, parse_mix
 from harness.arm.scene import ArmModel
 

@@ -36,7 +36,7 @@ from harness.api import evaluate_file, get_protocol, object_names
 
 SIGMAS = ("1", "2", "3", "all")
 PREVIOUS_GUIDANCE = {"guidance": 10.0, "clip": 0.1, "form": "appendix", "dims": "fingers", "attraction": 0.3,
-                     "window": (0, 20), "penetration": "exact"}  # the second model's tuned setting (issue 16)
+                     "window": (0, 20), "penetration": "exact"}  # the second model's tuned setting
 
 
 def _generate(name: str, make, objects: list[str], n: int, path: Path, seed: int) -> dict:
@@ -60,10 +60,10 @@ def _score(path: Path, out: Path, preset: str, workers: int, stats: Path) -> dic
 
 
 def _makers(args) -> dict:
+    from harness.api import write_grasps
     from harness.grasp.copy import copy_grasps
     from harness.grasp.synth import synthesize
-    from policies.generate import CVAEGenerator, DiffusionGenerator, write_grasps
-
+    from policies.grasp.generate import CVAEGenerator, DiffusionGenerator
     from policies.shipped import settings
 
     tuned = settings("diffusion")

@@ -43,10 +43,10 @@ def rows(ablations: bool) -> list[tuple[str, str, str, dict]]:
             ("main", "goal (blind)", "goal", {}), ("main", "OMPL expert", "ompl", {})]
     if not ablations:
         return main
-    from policies.plan import shipped_settings
-    from policies.plan_guidance import OBJECTIVES
+    from policies.arm.guidance import OBJECTIVES
+    from policies.shipped import settings
 
-    shipped = shipped_settings("diffusion")
+    shipped = settings("arm_diffusion")
     out = [("fixed frames", f"k = {k} of 64", "diffusion", {"fixed_frames": k}) for k in (1, 15, 31, 47, 63)]
     scales = sorted({0.1, 0.2, 0.3, 0.4, shipped.get("planning_scale", 0.2)})
     out += [("planner scale", f"scale {s}", "diffusion", {"planning_scale": s}) for s in scales]

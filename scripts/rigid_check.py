@@ -8,7 +8,7 @@
    hold, over the good set (the data engine's grasps on the test objects; ``--grasps``), and
    the grasps with no contact left (the object is gone). The preset takes the largest step at
    which no grasp's contact reaches 1 mm. Only depths are read, no verdict. A last row shows
-   issue 20's command (the hand alone stiffened, at 2 ms) for comparison.
+   an earlier proposal (the hand alone stiffened, at 2 ms) for comparison.
 
     python scripts/rigid_check.py [--grasps FILE] [--workers 2] [--no-steps]
 """
@@ -51,10 +51,11 @@ def at_step(p: PushProtocol, step_s: float) -> PushProtocol:
 
 
 def hold_depth_mm(args) -> float:
-    from harness.grasp.evaluate import scene_for
+    from harness.sim.hands import SHADOW
+    from harness.sim.scene import scene_for
 
     obj, scale, q, proto = args
-    scene, _ = scene_for("shadow", obj, scale)
+    scene, _ = scene_for(SHADOW, obj, scale)
     return end_of_hold_depth_mm(scene, np.asarray(q), PushProtocol.from_dict(proto))
 
 
@@ -71,7 +72,7 @@ def steps_table(grasps: Path, workers: int) -> None:
     print("|---|---|---|---|---|---|---|---|")
     sd = PRESETS["scenediffuser"]
     runs = [("the preset's", step, at_step(sd, step)) for step in STEPS_S]
-    runs.append(("hand only, the MJCF's on the object (issue 20's command)", 0.002,
+    runs.append(("hand only, the MJCF's on the object (an earlier proposal)", 0.002,
                  dataclasses.replace(sd, **ISSUE_COMMAND)))
     with worker_pool(workers) as pool:
         for label, step, p in runs:

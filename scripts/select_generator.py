@@ -1,10 +1,10 @@
 """Compare grasp-generator candidates on ``val``, the split carved from the training families
-for model selection (issue 21); ``test`` and ``novel`` are scored once per shipped model, by
+for model selection; ``test`` and ``novel`` are scored once per shipped model, by
 ``scripts/reproduce_grasp_table.py``.
 
 Each ``--model NAME=CKPT`` (a diffusion checkpoint) is sampled at every setting of
 ``SAMPLING`` (the shipped guidance with the cloud's penetration, then the last steps of
-``policies.refine``: ranking, refinement, both), and ``copy`` (``--train``'s grasps) is the
+``policies.grasp.refine``: ranking, refinement, both), and ``copy`` (``--train``'s grasps) is the
 reference. Every row draws ``--n-per-object`` grasps per object (seed 0) and is scored under
 ``strict``. The pick is the row with the highest success with penetration at most 3 mm, then
 the highest success. Files are kept under ``--out`` by row, so a rerun skips what is done.
@@ -35,8 +35,9 @@ SAMPLING = {  # name -> DiffusionGenerator settings on top of the shipped guidan
 
 
 def main() -> None:
+    from harness.api import write_grasps
     from harness.grasp.copy import copy_grasps
-    from policies.generate import DiffusionGenerator, write_grasps
+    from policies.grasp.generate import DiffusionGenerator
     from policies.shipped import guidance_settings
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)

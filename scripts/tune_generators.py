@@ -5,9 +5,9 @@ The diffusion model's guidance (scale lambda, window of guided steps, form, the 
 it moves, the attraction term; ``DIFFUSION_GRID``), the cVAE
 checkpoint (of a sweep of its KL weight beta, by plain success) and its test-time-adaptation
 steps, are picked on every ``--every``-th object of ``--split`` (``val``, carved from the
-training families, by default; the settings shipped before issue 21 were picked with
+training families, by default; the settings shipped before the observation-only generator were picked with
 ``--split train48 --every 6``), fresh samples, scored under ``strict``. The pick is the setting
-with the highest success with penetration at most 3 mm (the README's headline number), then
+with the highest success with penetration at most 3 mm (the headline number of docs/results.md), then
 the highest success (for the cVAE, then the fewest adaptation steps); the first of equals
 in the grid wins. Results are kept under ``--out`` by setting tag (a rerun resumes; use
 one ``--out`` per checkpoint, since the cache is not keyed by it) and printed as a table; ``--write`` stores the picks in ``policies/checkpoints/defaults.json``.
@@ -22,8 +22,9 @@ import argparse
 import json
 from pathlib import Path
 
-from harness.api import evaluate_file, get_protocol, object_names
 from reproduce_grasp_table import held_out
+
+from harness.api import evaluate_file, get_protocol, object_names
 
 ALL_STEPS = (0, 10**9)
 DIFFUSION_GRID = [  # (tag, label, DiffusionGenerator settings)
@@ -50,14 +51,15 @@ TTA_STEPS = (0, 25, 100, 300)
 
 
 def main() -> None:
-    from policies.generate import CVAEGenerator, DiffusionGenerator, write_grasps
+    from harness.api import write_grasps
+    from policies.grasp.generate import CVAEGenerator, DiffusionGenerator
     from policies.shipped import ROOT
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--diffusion", default=None)
     ap.add_argument("--cvae", default=None, nargs="+", help="one or more cVAE checkpoints (e.g. a beta sweep)")
     ap.add_argument("--n-per-object", type=int, default=16)
-    ap.add_argument("--split", default="val", help="the objects to tune on (val, or train48 as before issue 21)")
+    ap.add_argument("--split", default="val", help="the objects to tune on (val, or train48 as for the earlier models)")
     ap.add_argument("--every", type=int, default=1)
     ap.add_argument("--out", type=Path, default=Path("results/tune"))
     ap.add_argument("--workers", type=int, default=2)

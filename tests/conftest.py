@@ -26,3 +26,13 @@ def write_grasps(path, qpos, objects, hand=None):
     kw = {"hand": np.asarray(hand)} if hand else {}
     np.savez(path, qpos=np.asarray(qpos, float), object=np.asarray(objects, dtype=str), **kw)
     return path
+
+
+@pytest.fixture(scope="session")
+def clutter_small(tmp_path_factory):
+    """Two seeded clutter scenes (one test, one train), two solved problems each; shared by the test files."""
+    from harness.arm.dataset import make_dataset
+
+    root = tmp_path_factory.mktemp("clutter_small") / "ds"
+    make_dataset(root, n_scenes=2, n_test=1, trajectories_per_scene=2, workers=1, progress=False)
+    return root

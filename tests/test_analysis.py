@@ -10,7 +10,8 @@ from scipy.integrate import quad
 
 from harness.grasp import force_closure as fc
 from harness.grasp.analysis import analysis_metrics
-from harness.grasp.evaluate import scene_for
+from harness.sim.hands import SHADOW
+from harness.sim.scene import scene_for
 
 MU = 0.3
 R = 0.03
@@ -137,7 +138,7 @@ def test_contact_metrics_equal_the_geoms_distances_to_a_plate(tmp_path):
     pieces = tmp_path / "plate" / "urdf" / "meshes"
     pieces.mkdir(parents=True)
     trimesh.creation.box(extents=[0.4, 0.02, 0.4]).export(pieces / "convex_piece_000.obj")  # face at y = 0.01
-    scene, d = scene_for("shadow", str(pieces))
+    scene, d = scene_for(SHADOW, str(pieces))
     g = np.zeros(33)
     g[3:9] = [1, 0, 0, 0, 1, 0]  # the palm's front (-y) faces the plate
     g[:3] = [0, 0.1, -0.09]

@@ -1,4 +1,4 @@
-"""The default data-engine runs the README measures (minutes each): ``pytest -m slow``."""
+"""The default data-engine runs the docs measure (minutes each): ``pytest -m slow``."""
 
 import json
 from pathlib import Path

@@ -49,9 +49,10 @@ def test_clutter_dm_env_ends_an_invalid_action_and_passes_torchrl_specs():
 
 
 def test_grasp_dm_env_scores_like_the_native_env(known_good):
-    from harness.contract import load_grasp_file
     from torchrl.envs.libs.dm_control import DMControlWrapper
     from torchrl.envs.utils import check_env_specs
+
+    from harness.contract import load_grasp_file
 
     gf = load_grasp_file(known_good)
     obj = gf.objects[0]

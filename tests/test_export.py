@@ -9,13 +9,12 @@ import pytest
 
 from harness.cli import main
 from harness.contract import load_grasp_file
-from harness.grasp.evaluate import scene_for
 from harness.grasp.protocol import get_protocol
 from harness.grasp.push_test import push_test
 from harness.grasp.squeeze import closing, start_targets
-from harness.sim.hands import get_hand
+from harness.sim.hands import SHADOW, get_hand
 from harness.sim.objects import resolve_object
-from harness.sim.scene import scene_from_model
+from harness.sim.scene import scene_for, scene_from_model
 
 
 def _poses(m, d):
@@ -39,7 +38,7 @@ def test_an_exported_grasp_has_the_evaluators_state_and_verdict(known_good, tmp_
     mujoco.mj_forward(m2, d2)
     gf = load_grasp_file(known_good)
     q, obj = gf.qpos[1], gf.objects[1]
-    scene, d = scene_for("shadow", obj)
+    scene, d = scene_for(SHADOW, obj)
     scene.set_grasp(d, q)
     plan = closing(scene, d, q, p)
     scene.set_grasp(d, q, joints=plan.start, targets=start_targets(plan, p))
@@ -61,7 +60,7 @@ def test_an_exported_grasp_has_the_evaluators_state_and_verdict(known_good, tmp_
     a, b = push_test(scene, q, p), push_test(exported, q, p)
     assert a["status"] == b["status"]
     # MJCF keeps 7 digits; scenediffuser's rigid contacts turn a 1e-7 m change of the root into
-    # up to about 1 mm of displacement (README: export-scene), strict's soft ones into 1e-3 mm
+    # up to about 1 mm of displacement (docs/scenes.md: export-scene), strict's soft ones into 1e-3 mm
     tol_mm = 1e-3 if protocol == "strict" else 5.0
     assert a["displacement_mm"] == pytest.approx(b["displacement_mm"], abs=tol_mm)
 

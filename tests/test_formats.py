@@ -12,16 +12,17 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from harness.cli import main
-from harness.contract import joint_limits, load_grasp_file
+from harness.contract import load_grasp_file
 from harness.formats.conventions import scenediffuser_rot6d_to_matrix
 from harness.formats.importer import import_grasps
-from harness.grasp.evaluate import evaluate_file, scene_for
+from harness.grasp.evaluate import evaluate_file
 from harness.grasp.protocol import get_protocol
 from harness.sim import assets
 from harness.sim.hands import SHADOW
+from harness.sim.scene import scene_for
 
 RNG = np.random.default_rng(7)
-LIMITS = joint_limits("shadow")
+LIMITS = SHADOW.joint_limits
 TIPS = [f"robot0:C_{f}distal" for f in ("ff", "mf", "rf", "lf", "th")]
 
 # The source conventions, written here from the datasets' own descriptions (shared/FACTS.md):
@@ -69,7 +70,7 @@ def source_tips(m: mujoco.MjModel, pos, quat, joints: dict) -> np.ndarray:
 
 
 def our_tips(g: np.ndarray) -> np.ndarray:
-    scene, d = scene_for("shadow", "box_00")
+    scene, d = scene_for(SHADOW, "box_00")
     scene.set_grasp(d, g)
     return np.array([d.geom_xpos[scene.model.geom(t).id] for t in TIPS])
 

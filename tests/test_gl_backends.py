@@ -16,10 +16,11 @@ import mujoco
 from harness.arm.execute import ExecConfig, Executor
 from harness.arm.ik import HOME
 from harness.arm.scene import ArmModel, make_scene
-from harness.grasp.evaluate import scene_for
+from harness.sim.hands import SHADOW
+from harness.sim.scene import scene_for
 from harness.sim.render import ARM_CAMERAS, GRASP_CAMERAS, Renderer, camera
 
-scene, data = scene_for("shadow", "union_03")
+scene, data = scene_for(SHADOW, "union_03")
 q = np.concatenate([[0.0, -0.08, 0.05], [1, 0, 0, 0, 0, 1], np.zeros(24)])
 scene.set_grasp(data, q)
 with Renderer(scene.model, 160, 120) as r:

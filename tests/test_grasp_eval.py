@@ -5,16 +5,17 @@ import time
 
 import numpy as np
 import pytest
-
 from conftest import write_grasps
+
 from harness.cli import main
 from harness.contract import load_grasp_file
-from harness.grasp.evaluate import evaluate_file, scene_for
+from harness.grasp.evaluate import evaluate_file
 from harness.grasp.protocol import get_protocol
 from harness.grasp.push_test import push_test
 from harness.grasp.synth import GraspSynth
 from harness.results import ResumeMismatch
-from harness.sim.hands import get_hand
+from harness.sim.hands import PANDA_GRIPPER, SHADOW, get_hand
+from harness.sim.scene import scene_for
 from harness.sim.transforms import matrix_to_rot6d
 
 P = get_protocol()  # strict, the default
@@ -48,7 +49,7 @@ def test_palm_pushed_into_object_reports_penetration(known_good, tmp_path):
     gf = load_grasp_file(known_good)
     q = np.array(gf.qpos[0])
     hand = get_hand("shadow")
-    scene, data = scene_for("shadow", gf.objects[0])
+    scene, data = scene_for(SHADOW, gf.objects[0])
     scene.set_grasp(data, q)
     palm = scene.model.body(hand.palm_body).id
     palm_point = data.xpos[palm] + data.xmat[palm].reshape(3, 3) @ np.array(hand.palm_point)
@@ -63,7 +64,7 @@ def test_palm_pushed_into_object_reports_penetration(known_good, tmp_path):
 
 def _pinch(offset=0.0):
     hand = get_hand("panda-gripper")
-    scene, data = scene_for("panda-gripper", "box_00")
+    scene, data = scene_for(PANDA_GRIPPER, "box_00")
     R = np.diag([1.0, -1.0, -1.0])  # approach from above, fingers along world y
     g = np.concatenate([-R @ np.array(hand.palm_point), matrix_to_rot6d(R), hand.open_pose])
     g[9:] = GraspSynth(scene, P).close(g)
@@ -178,14 +179,14 @@ def test_unreadable_file_exits_2(tmp_path, capsys):
 
 def test_blow_up_is_unstable_never_success(known_good):
     gf = load_grasp_file(known_good)
-    scene, data = scene_for("shadow", gf.objects[0])
+    scene, data = scene_for(SHADOW, gf.objects[0])
     row = push_test(scene, gf.qpos[0], get_protocol("strict", max_speed=1e-9))
     assert row["status"] == "unstable" and "max_speed" in row["error"]
     # A push strong enough to throw the object away is a failed grasp, not a blow-up.
     # (At 100 m/s^2 for 0.83 s it leaves at ~80 m/s, beyond max_speed.)
     thrown = []
     for q, obj in zip(gf.qpos, gf.objects):
-        sc, dt = scene_for("shadow", obj)
+        sc, dt = scene_for(SHADOW, obj)
         for d in ("-x", "+z"):
             r = push_test(sc, q, get_protocol("strict", accel=100.0, directions=(d,)))
             assert r["status"] in ("success", "fail"), r["error"]
@@ -200,7 +201,7 @@ def test_blow_up_is_unstable_never_success(known_good):
 
 def test_reset_between_makes_each_push_start_from_the_settled_grasp(known_good):
     gf = load_grasp_file(known_good)
-    scene, data = scene_for("shadow", gf.objects[0])
+    scene, data = scene_for(SHADOW, gf.objects[0])
     q = gf.qpos[0]
     all_six = push_test(scene, q, get_protocol("dexgraspbench"))["displacement_mm"]
     alone = push_test(scene, q, get_protocol("dexgraspbench", directions=("-y",)))["displacement_mm"]
@@ -222,7 +223,7 @@ def test_data_engine_resumes_without_redoing_objects(known_good):
 
 def test_broken_finger_coupling_is_measured_not_rejected(known_good):
     gf = load_grasp_file(known_good)
-    scene, data = scene_for("shadow", gf.objects[0])
+    scene, data = scene_for(SHADOW, gf.objects[0])
     assert max(scene.coupling_rad(q[9:]) for q in gf.qpos) < 1e-6  # the data engine keeps the coupling
     q = np.array(gf.qpos[0])
     ff1, ff0 = 9 + 4, 9 + 5  # FFJ1, FFJ0: the tendon holds FFJ0 near 1.14 * FFJ1

@@ -5,19 +5,20 @@ import json
 import numpy as np
 import pytest
 import trimesh
+from conftest import write_grasps
 from scipy.spatial.transform import Rotation
 
-from conftest import write_grasps
 from harness.arm.evaluate import summarize as summarize_plans
 from harness.arm.execute import ExecConfig
-from harness.contract import joint_limits, load_grasp_file
-from harness.grasp.evaluate import evaluate_file, scene_for
+from harness.contract import load_grasp_file
+from harness.grasp.evaluate import evaluate_file
 from harness.grasp.metrics import summarize
 from harness.grasp.protocol import get_protocol
 from harness.grasp.push_test import push_test
 from harness.grasp.synth import GraspSynth, synthesize
-from harness.sim.hands import get_hand
+from harness.sim.hands import SHADOW, get_hand
 from harness.sim.objects import builtin_objects, resolve_object
+from harness.sim.scene import scene_for
 from harness.sim.transforms import matrix_to_rot6d, rot6d_to_matrix
 
 STRICT = get_protocol("strict")
@@ -114,7 +115,7 @@ def test_plan_summary_matches_hand_computed_rows():
 def test_penetration_matches_trimesh_signed_distance(obj):
     """Our depth of the hand's surface points against trimesh's exact signed distance to the
     object's mesh, on hands pushed into the object by 0 to 2 cm."""
-    scene, data = scene_for("shadow", obj)
+    scene, data = scene_for(SHADOW, obj)
     (part,) = builtin_objects()[obj].parts
     mesh = part.trimesh()
     synth = GraspSynth(scene, STRICT)
@@ -144,7 +145,7 @@ def twisting(tmp_path_factory):
 
 
 def test_dexgraspbench_preset_fails_a_grasp_that_twists_out(twisting):
-    scene, _ = scene_for("shadow", "convex_03")
+    scene, _ = scene_for(SHADOW, "convex_03")
     dex, no_angle = get_protocol("dexgraspbench"), get_protocol("dexgraspbench", max_rotation_deg=None)
     held = twisted = 0
     for q in twisting.qpos:
@@ -167,7 +168,7 @@ def test_over_closed_grasps_fail_the_penetration_cap(known_good, tmp_path):
     joint driven 0.4 rad further, and a Panda gripper closed to 0 through a box."""
     gf = load_grasp_file(known_good)
     hand = get_hand("shadow")
-    lim = joint_limits("shadow")
+    lim = SHADOW.joint_limits
     q = np.array(gf.qpos)
     q[:, 9:] = np.clip(q[:, 9:] + 0.4 * np.asarray(hand.close_direction), lim[:, 0], lim[:, 1])
     f = write_grasps(tmp_path / "over.npz", q, gf.objects, "shadow")
@@ -190,7 +191,7 @@ def test_a_protocol_model_is_the_model_compiled_with_its_mass():
     from harness.grasp.physics import protocol_model
     from harness.sim.scene import add_object
 
-    scene, _ = scene_for("shadow", "box_04")
+    scene, _ = scene_for(SHADOW, "box_04")
     m, _ = protocol_model(scene, get_protocol("dexgraspbench"))
     obj = builtin_objects()["box_04"]
     spec = scene.hand.build()
@@ -207,7 +208,7 @@ def test_displacement_point_and_force_point_against_the_closed_form():
     away, pushed by m * a for t seconds: its centre of mass moves a t^2 / 2 wherever the force
     acts (no gravity, no damping, no contact); its body origin moves the same only when the
     force acts at the centre of mass, which turns nothing."""
-    scene, _ = scene_for("shadow", "union_06")
+    scene, _ = scene_for(SHADOW, "union_06")
     q = np.concatenate([[1.0, 0.0, 0.0], [1, 0, 0, 0, 1, 0], np.zeros(24)])
     base = dict(directions=("+x",), squeeze_rad=0.0, settle_s=0.0, displacement="end", check_settle=False)
     t, a = STRICT.push_s, STRICT.accel

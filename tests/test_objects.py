@@ -1,12 +1,14 @@
 import numpy as np
 import pytest
 import trimesh
-
 from conftest import write_grasps
-from harness.grasp.evaluate import evaluate_file, scene_for
+
+from harness.grasp.evaluate import evaluate_file
 from harness.grasp.protocol import get_protocol
 from harness.results import ResumeMismatch
+from harness.sim.hands import SHADOW
 from harness.sim.objects import builtin_objects, builtin_split, cache_dir, load_mesh_object
+from harness.sim.scene import scene_for
 
 
 def test_builtin_splits_are_disjoint_with_300_training_objects_in_10_families():
@@ -97,9 +99,9 @@ def test_user_mesh_is_decomposed_cached_and_evaluated(tmp_path, monkeypatch):
     f = write_grasps(tmp_path / "ring.npz", [q], [str(path)], "shadow")
     s = evaluate_file(f, tmp_path / "ev", get_protocol(), progress=False)
     assert s["n_invalid"] == 0 and s["success_rate"] == 0.0  # a hand 30 cm away holds nothing
-    scene, _ = scene_for("shadow", str(path))
+    scene, _ = scene_for(SHADOW, str(path))
     trimesh.creation.box(extents=[0.01, 0.01, 0.01]).export(path)  # the file changes on disk
-    fresh, _ = scene_for("shadow", str(path))
+    fresh, _ = scene_for(SHADOW, str(path))
     assert fresh is not scene and fresh.obj.depth(np.array([[0.025, 0.0, 0.0]]))[0] < 0  # no ring wall there now
     with pytest.raises(ResumeMismatch):
         evaluate_file(f, tmp_path / "ev", get_protocol(), progress=False)

@@ -12,15 +12,17 @@ from harness.arm.dataset import load_trajectories, make_dataset
 from harness.arm.evaluate import evaluate_planner
 from harness.arm.scene import ArmModel, make_scene
 from harness.cli import main
-from policies import checkpoint
-from policies.diffusion import linear_schedule, sample_ddim, sample_ddpm
-from policies.kinematics import ArmKinematics, fit_spheres
-from policies.plan import BCPlanner, DiffusionPlanner
-from policies.plan_data import PathData
-from policies.plan_guidance import OBJECTIVES, SphereCollision, objective
-from policies.train_planner import build, main as train_main, train
-from policies.bc_planner import BCConfig
-from policies.trajectory_diffusion import PlannerConfig
+from policies.arm.bc import BCConfig
+from policies.arm.data import PathData
+from policies.arm.guidance import OBJECTIVES, SphereCollision, objective
+from policies.arm.models import build
+from policies.arm.plan import BCPlanner, DiffusionPlanner
+from policies.arm.train import main as train_main
+from policies.arm.train import train
+from policies.arm.trajectory_diffusion import PlannerConfig
+from policies.common import checkpoint
+from policies.common.diffusion import linear_schedule, sample_ddim, sample_ddpm
+from policies.common.kinematics import ArmKinematics, fit_spheres
 
 TINY = PlannerConfig(horizon=16, chunk=4, width=64, layers=2, heads=2, tokens=8, T=10)
 TINY_BC = BCConfig(history=4, width=32, layers=1, heads=2, tokens=8)
@@ -158,7 +160,7 @@ def test_guidance_reads_the_held_entries_and_leaves_them_held():
         seen.append(x[:, :2].detach().clone())
         return ((x - 1.0) ** 2).sum(-1)
 
-    from policies.diffusion import Guidance
+    from policies.common.diffusion import Guidance
 
     g = Guidance(phi, scale=1.0, clip=0.1, form="appendix", mask=(~mask).float())
     model = lambda x, t: 0.3 * x  # noqa: E731
@@ -169,7 +171,7 @@ def test_guidance_reads_the_held_entries_and_leaves_them_held():
 
 
 def test_a_tiny_planner_overfits_its_scene(clutter, tiny):
-    from policies.trajectory_diffusion import TrajectoryDiffusion
+    from policies.arm.trajectory_diffusion import TrajectoryDiffusion
 
     ck = checkpoint.load(tiny["diffusion"], "arm-diffusion")
     assert np.mean(ck["losses"][-30:]) < 0.3 * np.mean(ck["losses"][:10])
@@ -220,17 +222,19 @@ def test_checkpoint_round_trip_and_errors(clutter, tiny, tmp_path):
 
 def test_workers_rebuild_the_planner_the_main_process_resolved(tiny, monkeypatch):
     """plan-eval's workers are built from rebuild_options, so defaults.json edited mid-run changes nothing."""
-    from harness.arm.planners import make_planner
-    from policies import plan
+    from harness.arm.planners import resolve_planner
+    from policies import shipped
 
+    real = shipped.settings
     for name in ("diffusion", "diffusion_no_guidance", "bc"):
-        built = make_planner(name, {"checkpoint": str(tiny[name.split("_")[0]]), "seed": 3})
-        monkeypatch.setattr(plan, "shipped_settings", lambda planner: {"fixed_frames": 2, "collision_scale": 5.0,
-                                                                       "objective": "neg_l1_last"})
-        again = make_planner(name, built.rebuild_options())
+        built = resolve_planner(name, {"checkpoint": str(tiny[name.split("_")[0]]), "seed": 3})
+        monkeypatch.setattr(shipped, "settings", lambda model: {"fixed_frames": 2, "collision_scale": 5.0,
+                                                               "objective": "neg_l1_last"}
+                            if model == "arm_diffusion" else real(model))
+        again = resolve_planner(name, built.rebuild_options())
         assert again.settings == built.settings and again.identity() == built.identity()
         if name == "diffusion":  # the patch would have changed a planner built from the options alone
-            assert make_planner(name, {"checkpoint": str(tiny["diffusion"])}).settings["fixed_frames"] == 2
+            assert resolve_planner(name, {"checkpoint": str(tiny["diffusion"])}).settings["fixed_frames"] == 2
         monkeypatch.undo()
 
 
@@ -272,9 +276,8 @@ def test_plan_eval_scores_the_learned_planners_deterministically(clutter, tiny, 
 
 
 def test_learned_planners_pass_the_clutter_env_contract_batched(clutter, tiny):
-    from harness.envs import FrankaClutterEnv, PlannerModule
-
     from harness.arm.execute import ExecConfig
+    from harness.envs import FrankaClutterEnv, PlannerModule
 
     env = FrankaClutterEnv(scenes=clutter, split="all", batch_size=(2,), config=ExecConfig(max_steps=6))
     for planner in (DiffusionPlanner(str(tiny["diffusion"]), fixed_frames=4, ddim_steps=2),

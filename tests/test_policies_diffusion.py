@@ -2,12 +2,18 @@
 
 import math
 
-import numpy as np
 import pytest
 import torch
 
-from policies.diffusion import (Guidance, cosine_schedule, eps_loss, linear_schedule, make_schedule, sample_ddim,
-                                sample_ddpm)
+from policies.common.diffusion import (
+    Guidance,
+    cosine_schedule,
+    eps_loss,
+    linear_schedule,
+    make_schedule,
+    sample_ddim,
+    sample_ddpm,
+)
 
 
 def test_linear_schedule_of_the_authors_leaves_signal_at_T():
@@ -84,7 +90,7 @@ def test_the_same_seed_gives_the_same_samples_and_guidance_lowers_phi():
 
 
 def test_the_appendix_form_shifts_by_the_clipped_scaled_gradient_whatever_the_variance():
-    from policies.diffusion import _guided_shift
+    from policies.common.diffusion import _guided_shift
 
     x = torch.tensor([[0.0, 1.0, -3.0]])
     phi = lambda x, t: (x ** 2).sum(-1)  # noqa: E731  grad = 2x

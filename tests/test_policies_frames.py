@@ -5,11 +5,12 @@ import pytest
 import torch
 
 from harness.api import resolve_object
-from policies.data import asset_cloud
-from policies.frames import Frame
-from policies.grasp_diffusion import DiffusionConfig
-from policies.train import build, train
-from policies import checkpoint
+from policies.common import checkpoint
+from policies.grasp.data import asset_cloud
+from policies.grasp.frames import Frame
+from policies.grasp.grasp_diffusion import DiffusionConfig
+from policies.grasp.models import build
+from policies.grasp.train import train
 
 TINY_PRINCIPAL = DiffusionConfig(width=32, tokens=8, layers=1, heads=2, T=20, n_points=256, frame="principal")
 
@@ -42,9 +43,9 @@ def test_grasps_and_clouds_map_into_the_frame_alike():
     """The hand's surface (forward kinematics) of a grasp mapped into the frame is the hand's
     surface mapped into it as points; and an augmented batch keeps every hand point's depth."""
     from harness.api import hand_description
-    from policies.frames import ambiguities, apply
-    from policies.guidance import CloudDepth
-    from policies.kinematics import HandKinematics
+    from policies.common.kinematics import HandKinematics
+    from policies.grasp.frames import ambiguities, apply
+    from policies.grasp.guidance import CloudDepth
 
     fk = HandKinematics(hand_description("shadow", 256))
     cloud = asset_cloud(resolve_object("union_03"), 1024).double()
@@ -63,7 +64,7 @@ def test_grasps_and_clouds_map_into_the_frame_alike():
 
 
 def test_the_training_data_in_principal_frames_is_each_objects_frame(known_good):
-    from policies.data import GraspData
+    from policies.grasp.data import GraspData
 
     data = GraspData.load(known_good, 256)
     local = data.in_principal_frames()
@@ -99,7 +100,7 @@ def tiny_generator_ckpt(known_good, tmp_path_factory):
 
 
 def test_ranking_and_refinement_lower_the_cloud_cost(tiny_generator_ckpt):
-    from policies.generate import DiffusionGenerator
+    from policies.grasp.generate import DiffusionGenerator
 
     kw = dict(penetration="cloud", attraction=1.0, guide_points=256)
     plain = DiffusionGenerator(str(tiny_generator_ckpt), **kw)

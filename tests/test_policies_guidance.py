@@ -4,9 +4,10 @@ import numpy as np
 import torch
 
 from harness.api import hand_description, load_grasp_file, resolve_object
-from harness.grasp.evaluate import scene_for
-from policies.guidance import ObjectDepth, PenetrationCost
-from policies.kinematics import HandKinematics
+from harness.sim.hands import SHADOW
+from harness.sim.scene import scene_for
+from policies.common.kinematics import HandKinematics
+from policies.grasp.guidance import ObjectDepth, PenetrationCost
 
 
 def _penetrating(known_good):
@@ -20,7 +21,7 @@ def test_the_cost_sees_the_benchmarks_deepest_point(known_good):
     fk = HandKinematics(hand_description("shadow"))
     q, objects = _penetrating(known_good)
     for g, obj in zip(q, objects):
-        scene, data = scene_for("shadow", obj)
+        scene, data = scene_for(SHADOW, obj)
         scene.set_grasp(data, g)
         pts, _ = fk.surface(torch.as_tensor(g[None]))
         deepest = torch.relu(ObjectDepth(resolve_object(obj))(pts)).max().item()
@@ -48,7 +49,7 @@ def test_a_guidance_step_lowers_the_penetration(known_good):
 def test_self_penetration_matches_mujocos_capsule_distances_and_a_step_lowers_it():
     import mujoco
 
-    from policies.guidance import SelfPenetration
+    from policies.grasp.guidance import SelfPenetration
 
     desc = hand_description("shadow")
     fk = HandKinematics(desc)
@@ -78,8 +79,8 @@ def test_self_penetration_matches_mujocos_capsule_distances_and_a_step_lowers_it
 
 
 def test_surface_attraction_is_the_fingertips_distance_to_the_object():
-    from policies.data import object_cloud
-    from policies.guidance import SurfaceAttraction
+    from policies.grasp.data import object_cloud
+    from policies.grasp.guidance import SurfaceAttraction
 
     fk = HandKinematics(hand_description("shadow"))
     cloud = object_cloud("box_00", 2048)
@@ -90,8 +91,8 @@ def test_surface_attraction_is_the_fingertips_distance_to_the_object():
 
 
 def test_the_cloud_depth_of_a_sphere_is_its_closed_form():
-    from policies.data import asset_cloud
-    from policies.guidance import CloudDepth
+    from policies.grasp.data import asset_cloud
+    from policies.grasp.guidance import CloudDepth
 
     r = resolve_object("sphere_05").parts[0].size[0]
     depth = CloudDepth(asset_cloud(resolve_object("sphere_05"), 2048))
@@ -109,14 +110,14 @@ def test_the_cloud_depth_of_a_sphere_is_its_closed_form():
 def test_the_cloud_penetration_is_the_metrics_up_to_the_cloud(known_good):
     """On hands pushed into their objects: the deepest point the cloud sees against the
     benchmark's exact metric, and every hand point's depth against the exact depth."""
-    from policies.data import asset_cloud
-    from policies.guidance import CloudDepth
+    from policies.grasp.data import asset_cloud
+    from policies.grasp.guidance import CloudDepth
 
     fk = HandKinematics(hand_description("shadow"))
     q, objects = _penetrating(known_good)
     deepest_gap, point_gap = [], []
     for g, obj in zip(q, objects):
-        scene, data = scene_for("shadow", obj)
+        scene, data = scene_for(SHADOW, obj)
         scene.set_grasp(data, g)
         pts, _ = fk.surface(torch.as_tensor(g[None]))
         cloud = CloudDepth(asset_cloud(resolve_object(obj), 2048))(pts)
@@ -130,8 +131,8 @@ def test_the_cloud_penetration_is_the_metrics_up_to_the_cloud(known_good):
 
 
 def test_a_cloud_guided_step_lowers_cloud_and_exact_penetration(known_good):
-    from policies.data import asset_cloud
-    from policies.guidance import CloudPenetrationCost
+    from policies.grasp.data import asset_cloud
+    from policies.grasp.guidance import CloudPenetrationCost
 
     fk = HandKinematics(hand_description("shadow"))
     q, objects = _penetrating(known_good)

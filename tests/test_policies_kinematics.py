@@ -7,7 +7,7 @@ import torch
 
 from harness.api import hand_description
 from harness.sim.transforms import make_T, matrix_to_quat, rot6d_to_matrix
-from policies.kinematics import HandKinematics
+from policies.common.kinematics import HandKinematics
 
 
 def _random_grasps(desc, n, rng):

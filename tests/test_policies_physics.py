@@ -5,10 +5,10 @@ import pytest
 import torch
 
 from harness.api import hand_description, load_grasp_file, resolve_object
-from policies.data import GraspData, asset_cloud
-from policies.grasp_diffusion import DiffusionConfig, GraspDiffusion
-from policies.kinematics import HandKinematics
-from policies.physics_loss import PhysicsLoss
+from policies.common.kinematics import HandKinematics
+from policies.grasp.data import GraspData, asset_cloud
+from policies.grasp.grasp_diffusion import DiffusionConfig, GraspDiffusion
+from policies.grasp.physics_loss import PhysicsLoss
 
 
 def test_penetration_and_contact_follow_a_spheres_closed_form(known_good):
@@ -52,7 +52,7 @@ def test_the_physics_terms_add_to_the_eps_loss_and_reach_the_denoiser(known_good
 
 
 def test_turned_batches_are_measured_turned_back(known_good):
-    from policies.frames import apply, ambiguities
+    from policies.grasp.frames import ambiguities, apply
 
     data = GraspData.load(known_good, 256).in_principal_frames()
     terms = PhysicsLoss(HandKinematics(hand_description("shadow", 128)), data.clouds, 20, 1.0, 1.0)
@@ -66,8 +66,8 @@ def test_turned_batches_are_measured_turned_back(known_good):
 
 
 def test_a_principal_frame_model_trains_with_the_physics_terms_and_resumes(known_good, tmp_path):
-    from policies import checkpoint
-    from policies.train import train
+    from policies.common import checkpoint
+    from policies.grasp.train import train
 
     cfg = DiffusionConfig(width=32, tokens=8, layers=1, heads=2, T=20, n_points=256, frame="principal")
     physics = {"t_max": 10, "w_pen": 1.0, "w_contact": 0.5, "points": 64}

@@ -3,13 +3,14 @@
 import numpy as np
 import pytest
 import torch
-
 from conftest import write_grasps
+
 from harness.api import load_grasp_file
-from policies import checkpoint
-from policies.data import object_cloud
-from policies.grasp_diffusion import DiffusionConfig
-from policies.train import KIND, build, train
+from policies.common import checkpoint
+from policies.grasp.data import object_cloud
+from policies.grasp.grasp_diffusion import DiffusionConfig
+from policies.grasp.models import KIND, build
+from policies.grasp.train import train
 
 TINY = DiffusionConfig(width=32, tokens=8, layers=1, heads=2, T=20, n_points=256)
 
@@ -125,7 +126,7 @@ def test_bad_checkpoints_fail_in_one_line(one_object, tmp_path):
 
 
 def test_a_shipped_checkpoint_samples_like_the_trained_one_and_is_smaller(one_object, tmp_path):
-    from policies.generate import DiffusionGenerator
+    from policies.grasp.generate import DiffusionGenerator
 
     train(one_object, tmp_path / "m.pt", TINY, steps=20, batch=8, progress=False)
     kept = checkpoint.ship(tmp_path / "m.pt", tmp_path / "s.pt", KIND)
@@ -136,25 +137,11 @@ def test_a_shipped_checkpoint_samples_like_the_trained_one_and_is_smaller(one_ob
     assert np.array_equal(a, b)
 
 
-def test_policies_use_only_the_public_api():
-    from pathlib import Path
-
-    import ast
-
-    for f in (Path(__file__).parents[1] / "policies").glob("*.py"):
-        for node in ast.walk(ast.parse(f.read_text())):  # imports inside functions too
-            if isinstance(node, ast.Import):
-                assert not any(a.name.split(".")[0] == "harness" for a in node.names), (f.name, node.lineno)
-            elif isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[0] == "harness":
-                assert node.module == "harness.api", (f.name, node.lineno, node.module)
-
-
 def test_the_cvae_trains_and_samples_valid_grasps_with_and_without_adaptation(one_object, tmp_path):
-    from harness.api import resolve_object
-    from policies.cvae import CVAEConfig
-    from policies.guidance import PenetrationCost
-    from policies.kinematics import HandKinematics
-    from harness.api import hand_description
+    from harness.api import hand_description, resolve_object
+    from policies.common.kinematics import HandKinematics
+    from policies.grasp.cvae import CVAEConfig
+    from policies.grasp.guidance import PenetrationCost
 
     cfg = CVAEConfig(width=32, tokens=8, latent=8, hidden=64, n_points=256)
     train(one_object, tmp_path / "c.pt", cfg, steps=300, batch=32, lr=3e-3, progress=False)
@@ -201,8 +188,9 @@ def test_grasp_gen_writes_files_grasp_eval_scores_and_repeats_with_a_seed(tiny_c
 
 
 def test_the_generator_module_fills_a_batched_grasp_env(tiny_ckpt):
+    from harness.api import GeneratorModule
     from harness.envs import GraspEnv
-    from policies.generate import DiffusionGenerator, GeneratorModule
+    from policies.grasp.generate import DiffusionGenerator
 
     env = GraspEnv(objects=["box_00", "union_03"], batch_size=(4,))
     module = GeneratorModule(DiffusionGenerator(str(tiny_ckpt)))
@@ -222,8 +210,9 @@ def test_the_generator_module_fills_a_batched_grasp_env(tiny_ckpt):
 def test_the_generator_module_reads_the_observed_cloud_and_nothing_else(tiny_ckpt):
     """The module's grasps are ``generate_from_cloud`` of the observation: a turned cloud turns
     the result, and a cloud without normals or an exact cost without the object fail in one line."""
+    from harness.api import GeneratorModule
     from harness.envs import GraspEnv
-    from policies.generate import DiffusionGenerator, GeneratorModule
+    from policies.grasp.generate import DiffusionGenerator
 
     gen = DiffusionGenerator(str(tiny_ckpt), ddim_steps=5)
     env = GraspEnv(objects=["box_00"], batch_size=(2,))

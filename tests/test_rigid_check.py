@@ -13,9 +13,10 @@ import pytest
 
 from harness.grasp.protocol import PRESETS, PushProtocol, get_protocol
 from harness.grasp.rigid_check import MAX_DEPTH_MM, closed_form_depth_m, pad_check, preset_load
+from harness.sim.hands import SHADOW
 
 SCENEDIFFUSER = PRESETS["scenediffuser"]
-ORIGINAL = PushProtocol()  # the authors' numbers with the MJCF's contacts: the preset before issue 20
+ORIGINAL = PushProtocol()  # the authors' numbers with the MJCF's contacts: the preset before the rigid-contact check
 
 
 @pytest.fixture(scope="module")
@@ -78,12 +79,13 @@ def test_the_evaluators_model_has_the_contacts_the_check_assumes(known_good):
     import numpy as np
 
     from harness.contract import load_grasp_file
-    from harness.grasp.evaluate import scene_for
     from harness.grasp.physics import protocol_model
     from harness.grasp.rigid_check import _MJCF_SOLIMP, _MJCF_SOLREF, pair_parameters
+    from harness.sim.hands import SHADOW
+    from harness.sim.scene import scene_for
 
     gf = load_grasp_file(known_good)
-    scene, _ = scene_for("shadow", gf.objects[0], gf.scales[0])
+    scene, _ = scene_for(SHADOW, gf.objects[0], gf.scales[0])
     assert np.allclose(scene.model.geom_solref[scene.hand_geoms], _MJCF_SOLREF)
     assert np.allclose(scene.model.geom_solimp[scene.hand_geoms], _MJCF_SOLIMP)
     for p in (SCENEDIFFUSER, PRESETS["dexgraspbench"], PRESETS["strict"]):
@@ -101,13 +103,13 @@ def test_the_evaluators_model_has_the_contacts_the_check_assumes(known_good):
 
 def test_the_good_grasps_contacts_stay_under_the_depth_limit_in_the_test_itself(known_good):
     from harness.contract import load_grasp_file
-    from harness.grasp.evaluate import scene_for
     from harness.grasp.rigid_check import end_of_hold_depth_mm
+    from harness.sim.scene import scene_for
 
     gf = load_grasp_file(known_good)
     depths = []
     for q, obj, s in list(zip(gf.qpos, gf.objects, gf.scales))[:4]:
-        scene, _ = scene_for("shadow", obj, s)
+        scene, _ = scene_for(SHADOW, obj, s)
         depths.append(end_of_hold_depth_mm(scene, q, SCENEDIFFUSER))
     assert 0 < max(depths) < MAX_DEPTH_MM, depths
     soft = end_of_hold_depth_mm(scene, q, ORIGINAL)  # the MJCF's contacts sink far deeper

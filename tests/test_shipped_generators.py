@@ -3,11 +3,10 @@
 import json
 
 import pytest
-
-from policies.generate import DiffusionGenerator
 import torch
 
-from policies import checkpoint
+from policies.common import checkpoint
+from policies.grasp.generate import DiffusionGenerator
 from policies.shipped import FILES, ROOT, default_checkpoint, defaults, guidance_settings, settings
 
 pytestmark = pytest.mark.skipif(not all((ROOT / f).exists() for f in FILES.values()),
@@ -21,7 +20,9 @@ def test_the_shipped_checkpoints_fit_the_budget_and_load_with_weights_only():
         total += (ROOT / FILES[generator]).stat().st_size
         ck = torch.load(path, map_location="cpu", weights_only=True)
         assert ck["kind"] == kind and ck["hand"] == "shadow"
-        assert ck["command"].startswith("python -m policies.train") and "optimizer" not in ck
+        # the command as it was run; the module is policies.grasp.train since policies/ was ordered by role
+        assert ck["command"].startswith(("python -m policies.train", "python -m policies.grasp.train"))
+        assert "optimizer" not in ck
         assert ck["mean"].shape == (33,) and (ck["std"] > 0).all()
         checkpoint.load(path, kind, "shadow")
     assert total <= 15e6  # the issue's budget: 15 MB
@@ -36,7 +37,7 @@ def test_the_tuned_settings_say_how_they_were_chosen():
 
 def test_the_shipped_diffusion_model_samples_valid_deterministic_grasps():
     from harness.api import hand_description
-    from policies.generate import DiffusionGenerator
+    from policies.grasp.generate import DiffusionGenerator
 
     gen = DiffusionGenerator(default_checkpoint("diffusion"), ddim_steps=10, **settings("diffusion"))
     a, b = gen.generate("box_04", 4, seed=5), gen.generate("box_04", 4, seed=5)
@@ -51,7 +52,7 @@ def test_the_shipped_factories_score_through_grasp_eval(tmp_path):
     from harness.cli import main
 
     out = tmp_path / "ev"
-    assert main(["grasp-eval", "--policy", "policies.shipped:cvae", "--objects", "box_04", "--n-per-object", "2",
+    assert main(["grasp-eval", "--policy", "cvae", "--objects", "box_04", "--n-per-object", "2",
                  "--out", str(out), "--quiet"]) == 0
     s = json.loads((out / "summary.json").read_text())
     assert s["n_grasps"] == 2 and s["n_invalid"] == 0
@@ -61,8 +62,8 @@ def test_the_shipped_guided_step_lowers_the_penetration_of_penetrating_grasps(kn
     import numpy as np
 
     from harness.api import load_grasp_file, resolve_object
-    from policies.data import object_cloud
-    from policies.diffusion import _guided_shift
+    from policies.common.diffusion import _guided_shift
+    from policies.grasp.data import object_cloud
 
     gen = DiffusionGenerator(default_checkpoint("diffusion"), **guidance_settings())
     gf = load_grasp_file(known_good)
@@ -85,9 +86,9 @@ def test_the_shipped_guided_step_lowers_the_penetration_of_penetrating_grasps(kn
 def test_the_shipped_diffusion_model_beats_its_architecture_with_random_weights(tmp_path):
     """A broken or untrained checkpoint keeps shapes, limits and determinism (the output map
     guarantees them), so only scoring tells: 2 test objects x 8 grasps under strict."""
+    from harness.api import write_grasps
     from harness.grasp.evaluate import evaluate_file
     from harness.grasp.protocol import get_protocol
-    from policies.generate import write_grasps
 
     rates = {}
     for label in ("shipped", "random"):  # the guided sampler alone: ranking and refinement would lift random weights
@@ -110,8 +111,8 @@ def test_cloud_guided_sampling_lowers_penetration(tmp_path):
     import numpy as np
 
     from harness.api import hand_description, resolve_object
-    from policies.guidance import ObjectDepth
-    from policies.kinematics import HandKinematics
+    from policies.common.kinematics import HandKinematics
+    from policies.grasp.guidance import ObjectDepth
 
     fk = HandKinematics(hand_description("shadow"))
     mean_mm = {}

@@ -6,10 +6,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from harness.contract import joint_limits, load_grasp_file
-from harness.grasp.evaluate import scene_for
+from harness.contract import load_grasp_file
 from harness.grasp.weak import KINDS, _finger_distance, finger_joints, palm_frame, weaken
-from harness.sim.hands import get_hand
+from harness.sim.hands import SHADOW, get_hand
+from harness.sim.scene import scene_for
 from harness.sim.transforms import rot6d_to_matrix
 
 
@@ -22,7 +22,7 @@ def kinds(known_good, tmp_path_factory):
 def test_moved_backs_the_palm_off_1_to_3_cm_along_its_normal(kinds):
     good, weak = kinds
     for q, w, obj, s in zip(good.qpos, weak["moved"].qpos, good.objects, good.scales):
-        scene, _ = scene_for("shadow", obj, s)
+        scene, _ = scene_for(SHADOW, obj, s)
         n, c = palm_frame(scene, q)
         n2, c2 = palm_frame(scene, w)
         back = c - c2
@@ -36,7 +36,7 @@ def test_turned_rotates_the_hand_15_to_30_degrees_about_the_palm_normal(kinds):
     good, weak = kinds
     signs = set()
     for q, w, obj, s in zip(good.qpos, weak["turned"].qpos, good.objects, good.scales):
-        scene, _ = scene_for("shadow", obj, s)
+        scene, _ = scene_for(SHADOW, obj, s)
         n, c = palm_frame(scene, q)
         n2, c2 = palm_frame(scene, w)
         assert np.allclose(n2, n, atol=1e-9) and np.allclose(c2, c, atol=1e-9)  # the axis line stays
@@ -51,7 +51,7 @@ def test_turned_rotates_the_hand_15_to_30_degrees_about_the_palm_normal(kinds):
 def test_opened_turns_every_closing_joint_back_0_1_to_0_3_rad(kinds):
     good, weak = kinds
     close = np.asarray(get_hand("shadow").close_direction)
-    lim = joint_limits("shadow")
+    lim = SHADOW.joint_limits
     for q, w in zip(good.qpos, weak["opened"].qpos):
         back = (q[9:] - w[9:]) * close
         assert np.array_equal(w[:9], q[:9]) and np.all(back[close == 0] == 0)
@@ -64,7 +64,7 @@ def test_pinch_keeps_the_thumb_and_the_nearest_finger(kinds):
     good, weak = kinds
     hand = get_hand("shadow")
     for q, w, obj, s in zip(good.qpos, weak["pinch"].qpos, good.objects, good.scales):
-        scene, _ = scene_for("shadow", obj, s)
+        scene, _ = scene_for(SHADOW, obj, s)
         groups = finger_joints(scene)
         kept = [i for i, j in enumerate(groups) if np.array_equal(w[9 + j], q[9 + j])]
         assert len(groups) - 1 in kept  # the thumb (last)

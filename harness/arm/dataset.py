@@ -26,17 +26,19 @@ from pathlib import Path
 
 import numpy as np
 
+from harness.arm.execute import Episode
 from harness.arm.expert import ExpertConfig
 from harness.arm.ik import IKConfig
 from harness.arm.problems import Problem, ProblemConfig
 from harness.arm.scene import ClutterScene, SceneConfig, make_scene, split_ids
+from harness.errors import HarnessError
 from harness.parallel import LOCAL, Backend
 
 VERSION = 3  # 2: IK goals and expert paths keep a clearance to the obstacles; 3: problem families
 
 
-class DatasetError(Exception):
-    pass
+class DatasetError(HarnessError):
+    """A clutter dataset, or a part of it, that is missing or cannot be read."""
 
 
 def scene_dir(root: Path, sid: int) -> Path:
@@ -222,3 +224,16 @@ def load_trajectories(root: str | Path, sid: int) -> list[np.ndarray]:
             or off[-1] != len(wp) or (np.diff(off) < 0).any()):
         raise DatasetError(f"{d} is corrupt: offsets must rise from 0 to the number of waypoints ({len(wp)})")
     return [wp[off[k]:off[k + 1]] for k in range(len(off) - 1)]
+
+
+def load_episodes(root: str | Path, sid: int, indices: list[int] | None = None) -> list[Episode]:
+    """The episodes of scene ``sid``: problem k of ``indices`` (default: every problem) with the
+    scene, its cloud and the k-th expert path (None where no path is stored)."""
+    scene, cloud = load_scene(root, sid)
+    problems, paths = load_problems(root, sid), load_trajectories(root, sid)
+    out = []
+    for k in range(len(problems)) if indices is None else indices:
+        if not 0 <= k < len(problems):
+            raise DatasetError(f"scene {sid} has no problem {k} ({len(problems)} problems)")
+        out.append(Episode(scene, problems[k], cloud, paths[k] if k < len(paths) else None))
+    return out

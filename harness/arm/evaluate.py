@@ -23,46 +23,28 @@ unstable episodes, whose motion was cut short.
 
 from __future__ import annotations
 
-import importlib
 import json
 import sys
 from pathlib import Path
 
 from tqdm import tqdm
 
-from harness.arm.dataset import DatasetError, load_dataset, load_problems, load_scene, load_trajectories, scene_ids
-from harness.arm.execute import Episode, ExecConfig, Executor
-from harness.arm.planners import LEARNED, PLANNERS, make_planner
+from harness.arm.dataset import (
+    DatasetError,
+    load_dataset,
+    load_episodes,
+    load_problems,
+    load_scene,
+    load_trajectories,
+    scene_ids,
+)
+from harness.arm.execute import ExecConfig, Executor
+from harness.arm.planners import resolve_planner
 from harness.arm.scene import ArmModel
 from harness.parallel import LOCAL, Backend
 from harness.results import ResultStore, mean_or_none, write_json
 
 _WORKER: dict = {}
-
-
-def resolve_planner(name: str, options: dict | None = None):
-    """A built-in or learned planner name (with its ``options``), or ``module:factory`` returning
-    a planner (reset/act) or a TensorDict module that honours the arm contract (``harness.contract``)."""
-    if name in PLANNERS or name in LEARNED:
-        return make_planner(name, options)
-    if options:
-        raise ValueError(f"planner options are for the built-in and learned planners, not {name!r}")
-    if ":" in name:
-        mod, fn = name.split(":", 1)
-        try:
-            obj = getattr(importlib.import_module(mod), fn)()
-        except (ImportError, AttributeError) as e:
-            raise ValueError(f"cannot load planner {name!r}: {e}") from None
-        if hasattr(obj, "act") and hasattr(obj, "reset"):
-            return obj
-        from tensordict.nn import TensorDictModuleBase
-
-        if isinstance(obj, TensorDictModuleBase):
-            from harness.envs.modules import ModulePlanner
-
-            return ModulePlanner(obj)
-        raise ValueError(f"{name!r} returned a {type(obj).__name__}: neither a planner (reset/act) nor a TensorDict module")
-    raise ValueError(f"unknown planner {name!r}; built in: {', '.join((*PLANNERS, *LEARNED))}, or module:factory")
 
 
 def _episode_task(args) -> dict:
@@ -71,15 +53,12 @@ def _episode_task(args) -> dict:
         _WORKER.update(planner_spec=spec, planner=resolve_planner(spec[0], json.loads(spec[1])))
     key = (root, sid, tuple(sorted(cfg.items())))  # one process may score several datasets and configs
     if _WORKER.get("key") != key:
-        scene, cloud = load_scene(root, sid)
-        _WORKER.update(key=key, scene=scene, cloud=cloud, problems=load_problems(root, sid),
-                       trajectories=load_trajectories(root, sid),
-                       executor=Executor(ArmModel.build(scene), ExecConfig(**cfg)))
-    w = _WORKER
-    traj = w["trajectories"][k] if k < len(w["trajectories"]) else None
-    episode = Episode(w["scene"], w["problems"][k], w["cloud"], traj)
-    row = w["executor"].run(episode, w["planner"])
-    row.update(index=f"{sid:04d}/{k:03d}", scene_id=sid, problem=k, family=w["problems"][k].family)
+        episodes = load_episodes(root, sid)
+        _WORKER.update(key=key, episodes=episodes,
+                       executor=Executor(ArmModel.build(episodes[0].scene), ExecConfig(**cfg)))
+    episode = _WORKER["episodes"][k]
+    row = _WORKER["executor"].run(episode, _WORKER["planner"])
+    row.update(index=f"{sid:04d}/{k:03d}", scene_id=sid, problem=k, family=episode.problem.family)
     return row
 
 

@@ -26,6 +26,7 @@ import numpy as np
 from harness.arm.contacts import NO_CONTACT, ContactMonitor, StepContacts, first_contact_pair
 from harness.arm.problems import Problem
 from harness.arm.scene import ArmModel, ClutterScene
+from harness.errors import HarnessError
 from harness.sim.franka import FINGERS_OPEN
 from harness.sim.stability import bad_state_warning
 
@@ -62,8 +63,8 @@ class Planner(Protocol):
 _STATE = mujoco.mjtState.mjSTATE_INTEGRATION  # everything mj_step reads, warm start included
 
 
-class InvalidAction(Exception):
-    pass
+class InvalidAction(HarnessError):
+    """A planner's action that cannot be executed (wrong shape, not finite, too far); the episode is invalid."""
 
 
 def _finite(x: float, digits: int = 4) -> float | None:

@@ -10,9 +10,9 @@ ompl    The expert as an upper reference: plans once per episode with RRTConnect
         episode's scene, then plays the waypoints, one per planning step.
 replay  Plays the stored expert trajectory of the problem.
 
-The learned planners (``diffusion``, ``diffusion_no_guidance``, ``bc``) live in ``policies/``
-(``policies.plan``) and are imported when named; they take options (``checkpoint`` and their
-keyword arguments), the built-in ones none.
+Every planner, these and anyone else's (the learned ones of ``policies/`` among them), is
+named through ``harness.registry``; ``resolve_planner`` turns a name and its options into a
+planner that plan-eval can run.
 """
 
 from __future__ import annotations
@@ -97,25 +97,20 @@ class OMPLPlanner(_Follower):
         return super().act(obs)
 
 
-PLANNERS = {"l2": L2Planner, "goal": GoalPlanner, "ompl": OMPLPlanner, "replay": ReplayPlanner}
+def resolve_planner(spec: str, options: dict | None = None):
+    """A registered planner name or ``module:factory``, called with ``options``, as a planner
+    (reset/act); a factory may also return a TensorDict module that honours the arm contract
+    (``harness.contract``), which is wrapped in ``ModulePlanner``."""
+    from harness.registry import RegistryError, make
 
+    obj = make("planner", spec, options)
+    if callable(getattr(obj, "act", None)) and callable(getattr(obj, "reset", None)):
+        return obj
+    from tensordict.nn import TensorDictModuleBase
 
-LEARNED = ("diffusion", "diffusion_no_guidance", "bc")
+    if isinstance(obj, TensorDictModuleBase):
+        from harness.arm.module_planner import ModulePlanner
 
-
-def make_planner(name: str, options: dict | None = None):
-    """A planner by name; ``options`` (``checkpoint`` and keyword arguments) for a learned one."""
-    options = dict(options or {})
-    if name in LEARNED:
-        from policies.plan import make
-
-        ckpt = options.pop("checkpoint", None)
-        try:
-            return make(name, ckpt, **options)
-        except TypeError as e:
-            raise ValueError(f"planner {name}: {e}") from None
-    if name not in PLANNERS:
-        raise ValueError(f"unknown planner {name!r}; built in: {', '.join((*PLANNERS, *LEARNED))}")
-    if options:
-        raise ValueError(f"planner {name} takes no options (got {', '.join(sorted(options))})")
-    return PLANNERS[name]()
+        return ModulePlanner(obj)
+    raise RegistryError(f"{spec!r} returned a {type(obj).__name__}: neither a planner (reset/act) nor a "
+                        "TensorDict module")

@@ -40,7 +40,6 @@ import numpy as np
 from harness.arm.ik import GoalIK, IKResult
 from harness.arm.scene import ArmModel
 
-
 FAMILIES = ("open", "beside", "between", "across")
 HOME_YAW_RAD = -np.pi / 4  # the gripper's yaw at the home posture (the EE site's x axis in the world)
 

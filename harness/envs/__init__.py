@@ -9,7 +9,7 @@ from harness.envs import dm
 from harness.envs.clutter_env import FrankaClutterEnv
 from harness.envs.grasp_env import STATUS, GraspEnv
 from harness.envs.logger import MP4CSVLogger
-from harness.envs.modules import GraspFilePlayer, ModulePlanner, PlannerModule, load_factory
+from harness.envs.modules import GeneratorModule, GraspFilePlayer, ModulePlanner, PlannerModule, grasp_policy
 
-__all__ = ["GraspEnv", "FrankaClutterEnv", "STATUS", "PlannerModule", "GraspFilePlayer", "ModulePlanner",
-           "load_factory", "MP4CSVLogger", "dm"]
+__all__ = ["GraspEnv", "FrankaClutterEnv", "STATUS", "PlannerModule", "GeneratorModule", "GraspFilePlayer",
+           "ModulePlanner", "grasp_policy", "MP4CSVLogger", "dm"]

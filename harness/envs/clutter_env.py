@@ -33,7 +33,7 @@ from tensordict import TensorDict
 from torchrl.data import Bounded, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from harness.arm.dataset import load_problems, load_scene, load_trajectories, scene_ids
+from harness.arm.dataset import load_episodes, scene_ids
 from harness.arm.execute import Episode, ExecConfig, Executor, InvalidAction, check_action
 from harness.arm.problems import make_problems
 from harness.arm.scene import N_CLOUD, ArmModel, make_scene
@@ -61,13 +61,7 @@ def builtin_episodes(n_scenes: int = 3, per_scene: int = 3, seed: int = 0) -> li
 
 
 def dataset_episodes(root: str | Path, split: str = "test", problems_per_scene: int | None = None) -> list[Episode]:
-    out = []
-    for sid in scene_ids(root, split):
-        scene, cloud = load_scene(root, sid)
-        paths = load_trajectories(root, sid)
-        for p in load_problems(root, sid)[:problems_per_scene]:
-            out.append(Episode(scene, p, cloud, paths[p.index] if p.index < len(paths) else None))
-    return out
+    return [e for sid in scene_ids(root, split) for e in load_episodes(root, sid)[:problems_per_scene]]
 
 
 class FrankaClutterEnv(EnvBase):

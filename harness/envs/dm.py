@@ -163,12 +163,12 @@ def _clutter(scenes: str | Path | None = None, split: str = "test", scene: int |
 
 def _grasp(obj: str = "box_04", hand: str = "shadow", protocol=None, n_points: int = 2048) -> control.Environment:
     from harness.envs.grasp_env import GraspEnv
-    from harness.grasp.evaluate import scene_for
     from harness.grasp.physics import protocol_model
     from harness.grasp.protocol import DEFAULT
+    from harness.sim.scene import scene_for
 
     env = GraspEnv(objects=[obj], hand=hand, protocol=protocol or DEFAULT, n_points=n_points)
-    scene, _ = scene_for(hand, obj)
+    scene, _ = scene_for(env.hand, obj)
     _, data = protocol_model(scene, env.protocol)
     return control.Environment(engine.Physics(core.MjData(data)), GraspTask(env, scene), n_sub_steps=0,
                                legacy_step=False)

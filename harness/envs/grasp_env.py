@@ -27,10 +27,11 @@ from torchrl.envs import EnvBase
 
 from harness.contract import validate_grasp
 from harness.envs.pixels import RendererCache
-from harness.grasp.evaluate import evaluate_grasp, scene_for
+from harness.grasp.evaluate import evaluate_grasp
 from harness.grasp.protocol import DEFAULT, DIRECTIONS, PushProtocol, get_protocol
 from harness.sim.hands import get_hand
 from harness.sim.objects import object_names, resolve_object
+from harness.sim.scene import scene_for
 
 STATUS = {"pending": 0, "success": 1, "fail": 2, "invalid": 3, "unstable": 4}
 
@@ -117,7 +118,7 @@ class GraspEnv(EnvBase):
 
         frames = []
         for i, name in enumerate(names):
-            scene, data = scene_for(self.hand.name, name)
+            scene, data = scene_for(self.hand, name)
             if q is not None and validate_grasp(self.hand, q[i]) is None:
                 scene.set_grasp(data, q[i])
             else:
@@ -160,4 +161,4 @@ class GraspEnv(EnvBase):
         err = validate_grasp(self.hand, q)
         if err is not None:
             return {"status": "invalid", "error": err, "penetration_mm": None, "displacement_mm": {}}
-        return evaluate_grasp(self.hand.name, obj, 1.0, q, self.protocol)
+        return evaluate_grasp(self.hand, obj, 1.0, q, self.protocol)

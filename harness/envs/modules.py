@@ -1,15 +1,18 @@
 """Policies as TensorDict modules, and TensorDict modules as policies.
 
-``PlannerModule``   a built-in arm planner (l2, ompl, replay) as a module for FrankaClutterEnv.
+``PlannerModule``   any planner (a registered name or a reset/act object) as a module for FrankaClutterEnv.
+``GeneratorModule`` any grasp generator (a registered name or a generator object) as a module for GraspEnv.
 ``GraspFilePlayer`` plays a grasp file in GraspEnv: episode e gets row e.
 ``ModulePlanner``   any module that honours the arm contract, as a planner for plan-eval.
-``load_factory``    ``module:factory`` -> the object the factory returns.
+``grasp_policy``    a registered generator or ``module:factory`` -> a GraspEnv module.
+
+Names resolve through ``harness.registry``; a factory returns a plain planner or generator
+and these classes wrap it.
 """
 
 from __future__ import annotations
 
 import copy
-import importlib
 from pathlib import Path
 
 import numpy as np
@@ -17,18 +20,24 @@ import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModuleBase
 
-from harness.arm.execute import InvalidAction
+from harness import registry
+from harness.arm.module_planner import ModulePlanner  # noqa: F401 - this module's API too
+from harness.arm.planners import resolve_planner
 from harness.contract import ARM_OBS_KEYS, load_grasp_file
+from harness.handmodel import hand_description
+from harness.sim.objects import resolve_object
 
 
-def load_factory(spec: str):
-    if ":" not in spec:
-        raise ValueError(f"--policy {spec!r}: expected module:factory")
-    mod, fn = spec.split(":", 1)
-    try:
-        return getattr(importlib.import_module(mod), fn)()
-    except (ImportError, AttributeError) as e:
-        raise ValueError(f"cannot load {spec!r}: {e}") from None
+def grasp_policy(spec: str, options: dict | None = None) -> TensorDictModuleBase:
+    """A GraspEnv module from a registered generator name or ``module:factory``: the factory
+    returns a TensorDict module (used as it is) or a generator (wrapped in ``GeneratorModule``)."""
+    obj = registry.make("generator", spec, options)
+    if isinstance(obj, TensorDictModuleBase):
+        return obj
+    if callable(getattr(obj, "generate", None)):
+        return GeneratorModule(obj)
+    raise registry.RegistryError(f"{spec!r} returned a {type(obj).__name__}: neither a TensorDict module nor a "
+                                 "generator (hand, source, generate)")
 
 
 def _require(td: TensorDict, keys, who: str) -> None:
@@ -40,19 +49,18 @@ def _require(td: TensorDict, keys, who: str) -> None:
 class PlannerModule(TensorDictModuleBase):
     """Reads the arm observation keys and writes ``action``; batch-aware."""
 
-    def __init__(self, planner: str | object = "l2", scenes: str | Path | None = None, seed: int = 0):
+    def __init__(self, planner: str | object = "l2", scenes: str | Path | None = None, seed: int = 0,
+                 options: dict | None = None):
         super().__init__()
-        from harness.arm.planners import make_planner
-
         self.in_keys, self.out_keys = list(ARM_OBS_KEYS) + ["scene_id", "problem_id"], ["action"]
-        self._proto = make_planner(planner) if isinstance(planner, str) else planner
+        self._proto = resolve_planner(planner, options) if isinstance(planner, str) else planner
         self.scenes, self.seed = scenes, seed
         self._planners: dict[int, object] = {}
         self._current: dict[int, tuple[int, int]] = {}
         self._episodes: dict[tuple[int, int], object] = {}
 
     def _episode(self, sid: int, pid: int):
-        from harness.arm.dataset import load_problems, load_scene, load_trajectories
+        from harness.arm.dataset import load_episodes
         from harness.arm.execute import Episode
         from harness.arm.problems import Problem
         from harness.arm.scene import make_scene
@@ -60,9 +68,7 @@ class PlannerModule(TensorDictModuleBase):
         key = (sid, pid)
         if key not in self._episodes:
             if self.scenes is not None:
-                scene, cloud = load_scene(self.scenes, sid)
-                paths = load_trajectories(self.scenes, sid)
-                ep = Episode(scene, load_problems(self.scenes, sid)[pid], cloud, paths[pid] if pid < len(paths) else None)
+                ep = load_episodes(self.scenes, sid, [pid])[0]
             else:  # the env's built-in scenes; the problem itself comes in the observation
                 scene = make_scene(sid, self.seed)
                 ep = Episode(scene, Problem(sid, pid, np.zeros(7), np.zeros(7), np.zeros(7), np.zeros(7)), None)
@@ -115,23 +121,43 @@ class GraspFilePlayer(TensorDictModuleBase):
         return td
 
 
-class ModulePlanner:
-    """A TensorDict module, called on one observation at a time, as a plan-eval planner."""
 
-    def __init__(self, module):
-        self.module = module
 
-    def reset(self, episode) -> None:
-        self._ids = (episode.scene.scene_id, episode.problem.index)
+class GeneratorModule(TensorDictModuleBase):
+    """A grasp generator (``harness.grasp.generators``) as a GraspEnv module.
 
-    def act(self, obs: dict) -> np.ndarray:
-        td = TensorDict({k: torch.as_tensor(np.asarray(v)) for k, v in obs.items()}, batch_size=[])
-        td["step"] = td["step"].reshape(1)
-        td["scene_id"], td["problem_id"] = torch.tensor(self._ids[0]), torch.tensor(self._ids[1])
-        out = self.module(td)
-        if out is None or "action" not in out.keys():
-            raise InvalidAction("the policy wrote no 'action' key (expected a (7,) joint target)")
-        a = out["action"].detach().cpu().double().numpy()
-        if a.shape != (7,):
-            raise InvalidAction(f"the policy's 'action' has shape {a.shape}, expected (7,)")
-        return a
+    It reads ``cloud`` (the observation; a generator with ``generate_from_cloud`` samples
+    from it), ``object`` (the object's name) and ``episode``, and writes ``action``, batched.
+    The rows of one object in a batch are sampled together, from a generator seeded by
+    (seed, the first episode of those rows), so the same batch of episodes gives the same
+    grasps (a different batching of the same episodes may not). It samples for the
+    generator's own hand at scale 1."""
+
+    def __init__(self, generator: str | object, seed: int = 0, options: dict | None = None):
+        super().__init__()
+        self.generator = registry.make("generator", generator, options) if isinstance(generator, str) else generator
+        self.seed = seed
+        self.in_keys, self.out_keys = ["cloud", "object", "episode"], ["action"]
+
+    def forward(self, td: TensorDict) -> TensorDict:
+        names = td.get("object").tolist() if hasattr(td.get("object"), "tolist") else list(td.get("object"))
+        if isinstance(names, str):
+            names = [names]
+        episodes = td["episode"].reshape(-1).tolist()
+        clouds = td.get("cloud") if "cloud" in td.keys() else None
+        if clouds is not None:
+            if clouds.shape[-1] != 6:
+                raise ValueError(f"td['cloud'] has shape {tuple(clouds.shape)}: the generators read points with "
+                                 "normals, (..., N, 6)")
+            clouds = clouds.reshape(len(names), -1, 6)
+        out = np.zeros((len(names), hand_description(self.generator.hand).dim))
+        for name in dict.fromkeys(names):
+            rows = [i for i, n in enumerate(names) if n == name]
+            seed = self.seed * 1_000_003 + min(episodes[i] for i in rows)
+            if clouds is not None and hasattr(self.generator, "generate_from_cloud"):
+                obj = resolve_object(name) if getattr(self.generator, "penetration", "cloud") == "exact" else None
+                out[rows] = self.generator.generate_from_cloud(clouds[rows[0]], len(rows), seed=seed, obj=obj)
+            else:
+                out[rows] = self.generator.generate(name, len(rows), seed=seed)
+        td["action"] = torch.as_tensor(out).reshape(*td.batch_size, -1)
+        return td

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from harness.contract import InputError, joint_limits, load_grasp_file, validate_grasp
+from harness.contract import InputError, load_grasp_file, validate_grasp
 from harness.formats import FORMATS, dexgraspbench, dexgraspnet
 from harness.sim.hands import SHADOW
 from harness.sim.meshes import decompose, is_mesh_ref
@@ -79,6 +79,6 @@ def export_grasps(fmt_name: str, grasps: str | Path, out: str | Path) -> dict:
     if fmt_name == "dexgraspnet":
         files = dexgraspnet.write(groups, out)
     else:
-        files = dexgraspbench.write(groups, out, joint_limits("shadow"), np.asarray(SHADOW.flat_pose, float))
+        files = dexgraspbench.write(groups, out, SHADOW.joint_limits, np.asarray(SHADOW.flat_pose, float))
     return {"format": fmt_name, "out": str(out), "n_rows": sum(len(r) for _, r in groups.values()),
             "n_dropped": dropped, "n_objects": len(groups), "n_files": len(files), "objects": codes}

@@ -23,11 +23,12 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from harness.contract import InputError, joint_limits
+from harness.contract import InputError
 from harness.formats import FORMATS, Format
 from harness.formats import conventions as cv
 from harness.formats.limits import DEFAULT_TOLERANCE_RAD, apply_limits
 from harness.formats.source import FormatError, SourceRow
+from harness.sim.hands import SHADOW
 from harness.sim.meshes import is_mesh_ref
 
 
@@ -75,7 +76,7 @@ def import_grasps(fmt_name: str, sources: list[str], out: str | Path, meshes: st
     if out.is_dir():
         raise InputError(f"--out {str(out)!r} is a directory; give the grasp file to write (.npz)")
     files = source_files(fmt, sources)
-    limits = joint_limits("shadow")
+    limits = SHADOW.joint_limits
     rows: list[SourceRow] = []
     skipped_files: dict[str, str] = {}
     skipped: dict[str, int] = {}

@@ -18,8 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
+from harness.errors import HarnessError
 
-class FormatError(ValueError):
+
+class FormatError(HarnessError, ValueError):
     """A source file that cannot be read at all (its rows are not converted)."""
 
 

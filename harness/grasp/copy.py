@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from harness.contract import load_grasp_file
-from harness.sim.objects import ObjectAsset, is_mesh_ref, resolve_object
+from harness.contract import InputError, load_grasp_file
+from harness.sim.objects import ObjectAsset, resolve_object
 
 
 def descriptor(obj: ObjectAsset) -> np.ndarray:
@@ -36,29 +36,45 @@ def nearest_training_object(obj: ObjectAsset, train: dict[str, np.ndarray]) -> s
     return names[int(np.argmin(dist))]
 
 
+class CopyGenerator:
+    """The copy baseline as a generator (``harness.grasp.generators``): ``train`` is the
+    data-engine grasp file it copies from. One generator seeded with ``seed`` picks the copied
+    grasps of a whole list (``generate_many``), so a list's rows depend on its order."""
+
+    def __init__(self, train: str | Path | None = None):
+        if train is None:
+            raise InputError("the copy generator needs the training grasps it copies: --train GRASPS.npz "
+                             "(the option train)")
+        gf = load_grasp_file(train)
+        self.hand = gf.hand or "shadow"
+        self.source = {"generator": "copy", "train": str(train)}
+        self._by_obj: dict[str, list[np.ndarray]] = {}
+        for q, o in zip(gf.qpos, gf.objects):
+            self._by_obj.setdefault(o, []).append(q)
+        self._train = {o: descriptor(resolve_object(o)) for o in self._by_obj}
+        self._dim = gf.qpos[0].shape[0]
+
+    def generate_many(self, objects: list[str], n: int, seed: int = 0, scale: float = 1.0) -> tuple[np.ndarray, dict]:
+        """``n`` copied grasps per object, and which training object each copied; a neighbour
+        with fewer grasps than asked is cycled through."""
+        rng = np.random.default_rng(seed)
+        rows, neighbours = [], {}
+        for o in objects:
+            src = nearest_training_object(resolve_object(o, scale), self._train)
+            neighbours[o] = src
+            pool = self._by_obj[src]
+            order = rng.permutation(len(pool))
+            rows += [pool[order[k % len(pool)]] for k in range(n)]
+        return np.asarray(rows, float).reshape(-1, self._dim), {"neighbours": neighbours}
+
+    def generate(self, obj: str, n: int, seed: int = 0, scale: float = 1.0) -> np.ndarray:
+        return self.generate_many([obj], n, seed, scale)[0]
+
+
 def copy_grasps(train_file: str | Path, objects: list[str], n_per_object: int, out: str | Path,
                 seed: int = 0, object_scale: float = 1.0) -> dict:
-    """Write ``n_per_object`` copied grasps per object to ``out``; return which training object
-    each object copied. A neighbour with fewer grasps than asked is cycled through."""
-    gf = load_grasp_file(train_file)
-    hand = gf.hand or "shadow"
-    by_obj: dict[str, list[np.ndarray]] = {}
-    for q, o in zip(gf.qpos, gf.objects):
-        by_obj.setdefault(o, []).append(q)
-    train = {o: descriptor(resolve_object(o)) for o in by_obj}
-    rng = np.random.default_rng(seed)
-    rows, names, neighbours = [], [], {}
-    for o in objects:
-        src = nearest_training_object(resolve_object(o, object_scale), train)
-        neighbours[o] = src
-        pool = by_obj[src]
-        order = rng.permutation(len(pool))
-        rows += [pool[order[k % len(pool)]] for k in range(n_per_object)]
-        names += [o] * n_per_object
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    extra = ({"object_scale": np.asarray([object_scale if is_mesh_ref(n) else 1.0 for n in names])}
-             if object_scale != 1.0 else {})
-    np.savez(out, qpos=np.asarray(rows, float).reshape(-1, gf.qpos[0].shape[0]), object=np.asarray(names),
-             hand=np.asarray(hand), **extra)
-    return {"out": str(out), "n_grasps": len(rows), "neighbours": neighbours}
+    """Write ``n_per_object`` copied grasps per object to ``out``; the report says which
+    training object each object copied (``neighbours``)."""
+    from harness.grasp.generators import write_grasps
+
+    return write_grasps(CopyGenerator(train_file), objects, n_per_object, out, seed, object_scale)

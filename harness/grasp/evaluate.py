@@ -18,7 +18,6 @@ import sys
 from contextlib import ExitStack
 from pathlib import Path
 
-import mujoco
 import numpy as np
 from tqdm import tqdm
 
@@ -28,26 +27,14 @@ from harness.grasp.protocol import PushProtocol
 from harness.grasp.push_test import push_test
 from harness.parallel import LOCAL, Backend, worker_pool
 from harness.results import ResultStore, write_json
-from harness.sim.hands import get_hand
-from harness.sim.meshes import decompose, is_mesh_ref, mesh_sha256, mesh_signature
+from harness.sim.hands import HandSpec, get_hand
+from harness.sim.meshes import decompose, is_mesh_ref, mesh_sha256
 from harness.sim.objects import resolve_object
-from harness.sim.scene import GraspScene, build_scene
-
-_SCENES: dict[tuple, tuple[GraspScene, mujoco.MjData]] = {}
+from harness.sim.scene import scene_for
 
 
-def scene_for(hand_name: str, obj_ref: str, scale: float = 1.0) -> tuple[GraspScene, mujoco.MjData]:
-    """The cached scene and data of this process for (hand, object, scale); a mesh file
-    changed on disk (size or mtime) is loaded again."""
-    key = (hand_name, obj_ref, scale, mesh_signature(obj_ref) if is_mesh_ref(obj_ref) else None)
-    if key not in _SCENES:
-        scene = build_scene(get_hand(hand_name), resolve_object(obj_ref, scale))
-        _SCENES[key] = (scene, mujoco.MjData(scene.model))
-    return _SCENES[key]
-
-
-def evaluate_grasp(hand_name: str, obj_ref: str, scale: float, q: np.ndarray, protocol: PushProtocol) -> dict:
-    scene, _ = scene_for(hand_name, obj_ref, scale)
+def evaluate_grasp(hand: HandSpec, obj_ref: str, scale: float, q: np.ndarray, protocol: PushProtocol) -> dict:
+    scene, _ = scene_for(hand, obj_ref, scale)
     return push_test(scene, q, protocol)
 
 
@@ -63,13 +50,13 @@ def _load_mesh(ref: str) -> tuple[str, str | None]:
 
 
 def _task(args) -> dict:
-    index, hand_name, obj_ref, scale, q, proto = args
+    index, hand, obj_ref, scale, q, proto = args
     try:
-        scene_for(hand_name, obj_ref, scale)
+        scene_for(hand, obj_ref, scale)
     except Exception as e:  # noqa: BLE001 - e.g. convex parts MuJoCo refuses to compile
         return {"index": index, "status": "invalid", "penetration_mm": None, "displacement_mm": {},
                 "error": f"object {obj_ref!r} cannot be simulated: {type(e).__name__}: {e}"}
-    row = evaluate_grasp(hand_name, obj_ref, scale, np.asarray(q), PushProtocol.from_dict(proto))
+    row = evaluate_grasp(hand, obj_ref, scale, np.asarray(q), PushProtocol.from_dict(proto))
     row["index"] = index
     return row
 
@@ -78,10 +65,10 @@ DEFAULT_STATS = Path(__file__).resolve().parent.parent / "data"
 ROWS_VERSION = 2  # 2: rows carry DexGraspBench's analysis metrics and clamped_rad; meshes split once per file
 
 
-def load_stats(path: str | Path | None, hand_name: str) -> dict | None:
+def load_stats(path: str | Path | None, hand: HandSpec) -> dict | None:
     """Joint mean/std for the sigma levels. ``"default"``: the shipped training stats."""
     if path == "default":
-        shipped = DEFAULT_STATS / f"{hand_name.replace('-', '_')}_train.stats.json"
+        shipped = DEFAULT_STATS / f"{hand.name.replace('-', '_')}_train.stats.json"
         path = shipped if shipped.exists() else None
     if path is None or str(path) == "none":
         return None
@@ -92,9 +79,9 @@ def load_stats(path: str | Path | None, hand_name: str) -> dict | None:
         mean, std = np.asarray(stats["mean"], float), np.asarray(stats["std"], float)
     except Exception as e:  # noqa: BLE001
         raise InputError(f"cannot read stats file {str(path)!r}: {e}") from None
-    n = get_hand(hand_name).n_joints
+    n = hand.n_joints
     if mean.shape != (n,) or std.shape != (n,):
-        raise InputError(f"stats file {str(path)!r} has {mean.shape[0]} joints, hand {hand_name} has {n}")
+        raise InputError(f"stats file {str(path)!r} has {mean.shape[0]} joints, hand {hand.name} has {n}")
     return {"mean": mean, "std": std, "path": str(path)}
 
 
@@ -120,7 +107,7 @@ def evaluate_file(
         raise InputError(f"--hand {hand} disagrees with the file's hand entry {gf.hand!r}")
     hand_name = hand or gf.hand or "shadow"
     spec = get_hand(hand_name)
-    st = load_stats(stats, hand_name)
+    st = load_stats(stats, spec)
     is_mesh = {o: is_mesh_ref(o) for o in set(gf.objects)}
     meshes = {o: mesh_sha256(o) for o in sorted(is_mesh) if is_mesh[o] and os.path.exists(o)}  # an edit: another run
     meta = {"rows_version": ROWS_VERSION, "input_sha256": _file_sha(grasps), "hand": hand_name,
@@ -191,7 +178,7 @@ def evaluate_file(
                 if err is not None:
                     reject(i, err)
                 else:
-                    todo.append((i, hand_name, gf.objects[i], gf.scales[i], gf.qpos[i].tolist(), proto))
+                    todo.append((i, spec, gf.objects[i], gf.scales[i], gf.qpos[i].tolist(), proto))
             todo.sort(key=lambda t: (t[2], t[3], t[0]))  # object locality: one compile per object per worker
             with tqdm(total=len(gf.qpos), initial=len(gf.qpos) - len(todo), desc="grasp-eval",
                       disable=not progress, unit="grasp", file=sys.stderr) as bar:

@@ -30,11 +30,11 @@ Three presets:
 ``strict`` (the default): this harness's own test: no damping, a 0.05 rad squeeze,
     the largest displacement during each push at the centre of mass, settling held to the
     same limit. It is the default because it separates good grasps from their weak kinds
-    best on average (README: the test protocols).
+    best on average (docs/protocols.md).
 ``scenediffuser``: the SceneDiffuser authors' IsaacGym test
     (``envs/tasks/grasp_test_force.yaml``, ``grasp_test_force_shadowhand.py``) mapped to
     MuJoCo, with contacts that stand in for PhysX's rigid ones (chosen by
-    ``harness.grasp.rigid_check``, at a 0.5 ms step); the README's table gives every value,
+    ``harness.grasp.rigid_check``, at a 0.5 ms step); docs/protocols.md's table gives every value,
     the original and the mapping.
 ``dexgraspbench``: DexGraspBench's MuJoCo test (JYChen18/DexGraspBench,
     ``config/task/eval.yaml`` at commit cbfd520 and ``src/task/eval_func``).
@@ -50,7 +50,7 @@ SQUEEZE_MODES = ("fixed", "normal", "scale")
 _CHOICES = {"squeeze": SQUEEZE_MODES, "force_at": ("com", "origin"), "measure_at": ("com", "origin"),
             "reference": ("push", "initial"), "displacement": ("max", "end"),
             "integrator": (None, "euler", "implicitfast", "implicit", "rk4"), "cone": (None, "pyramidal", "elliptic")}
-_LATER = ("object_solref", "object_solimp")  # issue 20
+_LATER = ("object_solref", "object_solimp")  # added after the first presets
 _TUPLES = ("directions", "gravity", "object_friction", "hand_friction", "hand_solref", "hand_solimp", "object_solref",
            "object_solimp")
 
@@ -199,7 +199,7 @@ _STRICT = dict(
 )
 
 # PhysX's rigid contacts, stood in for by the stiffest contacts MuJoCo resolves: each value is
-# what ``harness.grasp.rigid_check`` needs (README: the scenediffuser table)
+# what ``harness.grasp.rigid_check`` needs (docs/protocols.md: the scenediffuser table)
 RIGID_SOLIMP = (0.99, 0.999, 0.0005, 0.5, 2.0)
 _SCENEDIFFUSER = dict(
     name="scenediffuser", hand_solref=(0.001, 1.0), hand_solimp=RIGID_SOLIMP, object_solref=(0.001, 1.0), object_solimp=RIGID_SOLIMP,

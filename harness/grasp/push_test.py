@@ -21,6 +21,7 @@ from typing import Callable
 import mujoco
 import numpy as np
 
+from harness.errors import HarnessError
 from harness.grasp.analysis import analysis_metrics
 from harness.grasp.physics import protocol_model
 from harness.grasp.protocol import PushProtocol
@@ -34,8 +35,8 @@ _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 Observer = Callable[[mujoco.MjData, str, np.ndarray], None]
 
 
-class Unstable(Exception):
-    pass
+class Unstable(HarnessError):
+    """The simulation diverged (non-finite state or a runaway speed); the grasp is marked unstable."""
 
 
 def direction_vector(d: str) -> np.ndarray:

@@ -30,16 +30,16 @@ the grasp test itself.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 from scipy.optimize import brentq
 
-import dataclasses
-
 from harness.grasp.physics import set_options
 from harness.grasp.protocol import PushProtocol
+from harness.sim.hands import SHADOW, HandSpec
 
 SETTLE_S = 0.5
 MAX_DEPTH_MM = 1.0
@@ -178,20 +178,20 @@ def closing_rad(p: PushProtocol, joint_range_rad: float) -> float:
     return (p.squeeze_scale - 1.0) * joint_range_rad
 
 
-def preset_load(p: PushProtocol, hand_name: str = "shadow", objects: list[str] | None = None
+def preset_load(p: PushProtocol, hand: HandSpec = SHADOW, objects: list[str] | None = None
                 ) -> tuple[float, float, float]:
     """The check's (force_n, box_mass_kg, pad_mass_kg) for ``p``. The force: the largest
     torque the closing asks of a joint, min(kp x ``closing_rad``, the force range), over
     ``LEVER_M``, with the protocol's gains and efforts or the MJCF's largest. The box: the
     lightest of ``objects`` (default: the test split) under ``p``. The pad: the most mobile
     hand link, of mass 1 / its largest ``body_invweight0`` under ``p``."""
-    from harness.grasp.evaluate import scene_for
     from harness.grasp.physics import protocol_model
     from harness.sim.objects import object_names
+    from harness.sim.scene import scene_for
 
     box_kg, pad_kg, torque = np.inf, np.inf, 0.0
     for name in objects or list(object_names("test")):
-        scene, _ = scene_for(hand_name, name)
+        scene, _ = scene_for(hand, name)
         m, _ = protocol_model(scene, p)
         box_kg = min(box_kg, float(m.body_mass[scene.object_body]))
         links = np.unique(m.geom_bodyid[scene.hand_geoms])

@@ -150,11 +150,11 @@ class GraspSynth:
 
 
 def _synth_task(args) -> dict:
-    obj_name, obj_index, scale, hand_name, n, seed, proto, cfg = args
-    from harness.grasp.evaluate import scene_for
+    obj_name, obj_index, scale, hand, n, seed, proto, cfg = args
+    from harness.sim.scene import scene_for
 
     try:
-        scene, _ = scene_for(hand_name, obj_name, scale)
+        scene, _ = scene_for(hand, obj_name, scale)
     except Exception as e:  # noqa: BLE001 - e.g. convex parts MuJoCo refuses to compile
         return {"object": obj_name, "counts": {"candidates": 0}, "qpos": [],
                 "error": " ".join(f"{obj_name} cannot be simulated: {type(e).__name__}: {e}".split())}
@@ -233,7 +233,7 @@ def synthesize(
                 skipped[o] = " ".join(str(e).split())
                 print(f"grasp-synth: skipping {o}: {skipped[o]}", file=sys.stderr)
                 continue
-            todo.append((o, _object_seed(o, object_scale, index), object_scale if is_mesh_ref(o) else 1.0, hand,
+            todo.append((o, _object_seed(o, object_scale, index), object_scale if is_mesh_ref(o) else 1.0, spec,
                          n_per_object, seed, protocol.to_dict(), dataclasses.asdict(config)))
         t0 = time.perf_counter()
         with tqdm(total=len(objects), initial=len(objects) - len(todo), desc="grasp-synth",

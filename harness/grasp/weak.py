@@ -24,7 +24,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from harness.contract import GraspFile, joint_limits, load_grasp_file
+from harness.contract import GraspFile, load_grasp_file
 from harness.sim.hands import HandSpec, get_hand
 from harness.sim.scene import GraspScene, root_to_palm
 from harness.sim.transforms import axis_angle, make_T, matrix_to_rot6d, rot6d_to_matrix
@@ -47,7 +47,7 @@ def palm_frame(scene: GraspScene, grasp: np.ndarray) -> tuple[np.ndarray, np.nda
 
 def opened(hand: HandSpec, grasp: np.ndarray, rng: np.random.Generator, is_slide: np.ndarray) -> np.ndarray:
     q = np.array(grasp, float)
-    lim = joint_limits(hand.name)
+    lim = hand.joint_limits
     u = rng.uniform(0.0, 1.0, hand.n_joints)
     lo, hi = np.where(is_slide, OPENED_M[0], OPENED_RAD[0]), np.where(is_slide, OPENED_M[1], OPENED_RAD[1])
     amount = lo + u * (hi - lo)
@@ -123,7 +123,7 @@ def weaken(kind: str, src: str | Path, out: str | Path, seed: int = 0) -> Path:
     scales, import records) with the rows changed. A row whose object cannot be loaded gets NaN
     joints and an ``import_error``, so grasp-eval counts it invalid. The file is written whole
     or not at all."""
-    from harness.grasp.evaluate import scene_for
+    from harness.sim.scene import scene_for
 
     if kind not in KINDS:
         raise ValueError(f"unknown weak kind {kind!r}; use one of {', '.join(KINDS)}")
@@ -140,7 +140,7 @@ def weaken(kind: str, src: str | Path, out: str | Path, seed: int = 0) -> Path:
             rows.append(opened(hand, q, rng, slides))
             continue
         try:
-            scene, _ = scene_for(hand.name, obj, scale)
+            scene, _ = scene_for(hand, obj, scale)
         except (ValueError, OSError) as e:
             rows.append(np.full_like(np.asarray(q, float), np.nan))
             errors[i] = errors[i] or f"weak {kind}: object {obj!r}: {e}"

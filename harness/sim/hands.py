@@ -12,9 +12,11 @@ pose in the object frame followed by the joint angles in ``joint_names`` order.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Callable
 
 import mujoco
+import numpy as np
 
 from harness.sim import assets
 from harness.sim.franka import franka_spec
@@ -58,6 +60,12 @@ class HandSpec:
     @property
     def dim(self) -> int:
         return 9 + self.n_joints
+
+    @cached_property
+    def joint_limits(self) -> np.ndarray:
+        """(n_joints, 2): each joint's [lower, upper] range in rad, in ``joint_names`` order, from the compiled MJCF."""
+        m = self.build().compile()
+        return np.array([m.joint(n).range for n in self.joint_names])
 
     def build(self) -> mujoco.MjSpec:
         """A fresh MjSpec with the hand hung from the mocap body ``hand_mount``."""

@@ -15,14 +15,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from harness.sim.meshes import (  # noqa: F401 - cache_dir and is_mesh_ref are this module's API too
-    COACD_THRESHOLD,
-    cache_dir,
-    decompose,
-    hull_halfspaces,
-    is_mesh_ref,
-    is_pieces_dir,
-)
+from harness.sim.meshes import COACD_THRESHOLD, cache_dir, decompose, hull_halfspaces, is_mesh_ref, is_pieces_dir  # noqa: F401 - cache_dir and is_mesh_ref are this module's API too
 from harness.sim.transforms import quat_to_matrix
 
 DEFAULT_DENSITY = 500.0

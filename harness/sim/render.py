@@ -21,12 +21,14 @@ from pathlib import Path
 
 import numpy as np
 
+from harness.errors import HarnessError
+
 _LIBRARIES = {"osmesa": "OSMesa", "egl": "EGL"}
 INSTALL = {"osmesa": "apt-get install -y libosmesa6", "egl": "apt-get install -y libegl1 libegl-mesa0"}
 
 
-class RenderError(RuntimeError):
-    pass
+class RenderError(HarnessError, RuntimeError):
+    """No GL library loads, or no context can be made: videos cannot be rendered."""
 
 
 def loads(backend: str) -> bool:

@@ -15,7 +15,8 @@ import numpy as np
 import trimesh
 
 from harness.sim.hands import MOUNT, HandSpec
-from harness.sim.objects import ObjectAsset
+from harness.sim.meshes import is_mesh_ref, mesh_signature
+from harness.sim.objects import ObjectAsset, resolve_object
 from harness.sim.transforms import inv_T, make_T, matrix_to_quat, rot6d_to_matrix
 
 OBJECT_BODY = "object"
@@ -329,3 +330,16 @@ def root_to_palm(scene: GraspScene, joints: np.ndarray) -> np.ndarray:
     scene.set_grasp(d, grasp)
     pb = m.body(scene.hand.palm_body).id
     return make_T(d.xmat[pb].reshape(3, 3), d.xpos[pb])
+
+
+_SCENES: dict[tuple, tuple[GraspScene, mujoco.MjData]] = {}
+
+
+def scene_for(hand: HandSpec, obj_ref: str, scale: float = 1.0) -> tuple[GraspScene, mujoco.MjData]:
+    """The cached scene and data of this process for (hand, object, scale); a mesh file
+    changed on disk (size or mtime) is loaded again."""
+    key = (hand.name, obj_ref, scale, mesh_signature(obj_ref) if is_mesh_ref(obj_ref) else None)
+    if key not in _SCENES:
+        scene = build_scene(hand, resolve_object(obj_ref, scale))
+        _SCENES[key] = (scene, mujoco.MjData(scene.model))
+    return _SCENES[key]

@@ -72,8 +72,8 @@ class GraspData:
 
     def in_principal_frames(self) -> "GraspData":
         """The same data with each object's cloud and grasps in its cloud's principal frame,
-        and the frame's ambiguities (``policies.frames.ambiguities``) per object."""
-        from policies.frames import Frame, ambiguities
+        and the frame's ambiguities (``policies.grasp.frames.ambiguities``) per object."""
+        from policies.grasp.frames import Frame, ambiguities
 
         grasps, clouds, amb = self.grasps.clone(), [], []
         for k, cloud in enumerate(self.clouds):
@@ -86,7 +86,7 @@ class GraspData:
 
     def augmented_grasps(self) -> torch.Tensor:
         """Every grasp under every ambiguity of its object (for normalisation stats)."""
-        from policies.frames import apply
+        from policies.grasp.frames import apply
 
         if self.ambiguities is None:
             return self.grasps
@@ -99,7 +99,7 @@ class GraspData:
         groups) with one ambiguity drawn per object and applied to its cloud, grasps and token
         centres (farthest-point sampling and nearest-centre membership turn with the cloud);
         returned with the rotations drawn (K, 3, 3)."""
-        from policies.frames import apply
+        from policies.grasp.frames import apply
 
         grasps, clouds, out_groups, drawn = grasps.clone(), clouds.clone(), [], []
         for i, k in enumerate(chosen.tolist()):

@@ -1,16 +1,16 @@
 """Training the arm planners on expert paths: seeded, resumable, with a progress bar and a loss log.
 
-    python -m policies.train_planner --kind arm-diffusion --scenes data/clutter --out CKPT \\
+    python -m policies.arm.train --kind arm-diffusion --scenes data/clutter --out CKPT \\
         [--minutes 30] [--steps N] [--batch 64] [--lr 3e-4] [--lr-decay none|cosine] [--ema 0.999] [--seed 0]
         [--horizon 64] [--width 128] [--layers 4] ...
-    python -m policies.train_planner --kind arm-bc --scenes data/clutter --out CKPT [--history 8]
+    python -m policies.arm.train --kind arm-bc --scenes data/clutter --out CKPT [--history 8]
 
-Windows of the training split's expert paths (``policies.plan_data``), a few scenes per batch,
+Windows of the training split's expert paths (``policies.arm.data``), a few scenes per batch,
 each scene encoded once; Adam on the model's loss (eps-prediction with the history held clean
 for the diffusion planner, the next step's mean-squared error for BC). The rate, its cosine
 decay, the weight average, the checkpoint (written every ``--save-every`` steps and at the
 end; the same command resumes from it, and refuses other data, configuration or options) and
-the loss log ``OUT.log.csv`` are the shared loop of ``policies.train_loop``, as for the grasp
+the loss log ``OUT.log.csv`` are the shared loop of ``policies.common.train_loop``, as for the grasp
 generators.
 """
 
@@ -24,13 +24,11 @@ from pathlib import Path
 import torch
 
 from harness.api import DatasetError, arm_description
-from policies import checkpoint
-from policies.bc_planner import BCConfig, BCPolicy
-from policies.plan_data import PathData
-from policies.train_loop import FOREVER, Run, check_schedule, fit
-from policies.trajectory_diffusion import PlannerConfig, TrajectoryDiffusion
-
-KINDS = {"arm-diffusion": (PlannerConfig, TrajectoryDiffusion), "arm-bc": (BCConfig, BCPolicy)}
+from policies.arm.data import PathData
+from policies.arm.models import KINDS
+from policies.arm.trajectory_diffusion import PlannerConfig
+from policies.common import checkpoint
+from policies.common.train_loop import FOREVER, Run, check_schedule, fit
 
 
 def _stats(data: PathData) -> dict:
@@ -38,19 +36,6 @@ def _stats(data: PathData) -> dict:
     steps = torch.cat([wp[a + 1:b] - wp[a:b - 1] for a, b in zip(data.offsets[:-1].tolist(), data.offsets[1:].tolist())])
     return {"mean": wp.mean(0), "std": wp.std(0), "step_std": steps.std(0),
             "limits": torch.as_tensor(arm_description().joint_limits, dtype=torch.float32)}
-
-
-def build(ck: dict):
-    """The model of a checkpoint, its weights loaded."""
-    config_cls, model_cls = KINDS[ck["kind"]]
-    try:
-        model = model_cls(config_cls(**ck["config"]), ck["mean"].numpy(), ck["std"].numpy(), ck["limits"].numpy(),
-                          ck["step_std"].numpy())
-        model.load_state_dict(ck["model"])
-    except (KeyError, TypeError, RuntimeError, AttributeError, ValueError) as e:
-        raise checkpoint.CheckpointError(f"the {ck['kind']} checkpoint does not fit its model: {type(e).__name__}: "
-                                         f"{' '.join(str(e).split())[:200]}") from None
-    return model.eval()
 
 
 def train(scenes: str | Path, out: str | Path, config=PlannerConfig(), steps: int = FOREVER, minutes: float = 30.0,
@@ -118,11 +103,11 @@ def main(argv: list[str] | None = None) -> int:
         config = config_cls(**{f.name: getattr(args, f.name) for f in fields(config_cls)})
         report = train(args.scenes, args.out, config, args.steps, args.minutes, args.batch, args.lr, args.seed,
                        args.save_every, not args.quiet,
-                       command=" ".join(["python -m policies.train_planner", *(sys.argv[1:] if argv is None else argv)]),
+                       command=" ".join(["python -m policies.arm.train", *(sys.argv[1:] if argv is None else argv)]),
                        scenes_per_batch=args.scenes_per_batch, lr_decay=args.lr_decay, ema=args.ema,
                        max_scenes=args.max_scenes)
     except (checkpoint.CheckpointError, DatasetError, ValueError) as e:
-        print(f"policies.train_planner: error: {' '.join(str(e).split())}", file=sys.stderr)
+        print(f"policies.arm.train: error: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
     print(report)
     return 0

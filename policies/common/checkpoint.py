@@ -19,10 +19,12 @@ from pathlib import Path
 
 import torch
 
+from harness.api import HarnessError
+
 VERSION = 1
 
 
-class CheckpointError(ValueError):
+class CheckpointError(HarnessError, ValueError):
     """A checkpoint that cannot be used (the CLI exits 2 with its one-line message)."""
 
 
@@ -52,6 +54,23 @@ def load(path: str | Path, kind: str, hand: str | None = None) -> dict:
     if hand is not None and ck.get("hand") != hand:
         raise CheckpointError(f"checkpoint {str(path)!r} is for hand {ck.get('hand')!r}, not {hand!r}")
     return ck
+
+
+def build(ck: dict, models: dict, *entries: str):
+    """The model of a checkpoint, its weights loaded, in eval mode.
+
+    ``models[ck["kind"]]`` is (config class, model class); the model is made as
+    ``model_cls(config_cls(**ck["config"]), *values)``, the values being the checkpoint's
+    ``entries`` in order (a string as it is, a tensor as a NumPy array)."""
+    config_cls, model_cls = models[ck["kind"]]
+    try:
+        values = [ck[k] if isinstance(ck[k], str) else ck[k].numpy() for k in entries]
+        model = model_cls(config_cls(**ck["config"]), *values)
+        model.load_state_dict(ck["model"])
+    except (KeyError, TypeError, RuntimeError, AttributeError, ValueError) as e:
+        raise CheckpointError(f"the {ck['kind']} checkpoint does not fit its model: {type(e).__name__}: "
+                              f"{' '.join(str(e).split())[:200]}") from None
+    return model.eval()
 
 
 TRAINING_ONLY = ("optimizer", "generator", "raw_model", "ema_n")

@@ -11,7 +11,7 @@ and two costs of g_hat's hand surface points p_i (``HandKinematics.surface``) jo
     contact      sum over fingertip geoms of min_i |p_i - nearest cloud point|   [m] (SurfaceAttraction)
 
 with depth_cloud the gap below the nearest of the tangent planes at the 8 nearest cloud points
-(``policies.guidance.CloudDepth``). Each is averaged over the low-noise rows of the batch and
+(``policies.grasp.guidance.CloudDepth``). Each is averaged over the low-noise rows of the batch and
 weighted: loss = eps_loss + w_pen penetration + w_contact contact. The clouds are the model
 frame's (principal-frame data brings principal-frame clouds); a batch whose objects were turned
 by one of their frame's ambiguities (``GraspData.augment``) passes those rotations to
@@ -24,8 +24,8 @@ from dataclasses import dataclass
 
 import torch
 
-from policies.guidance import CloudDepth, SurfaceAttraction
-from policies.kinematics import HandKinematics
+from policies.common.kinematics import HandKinematics
+from policies.grasp.guidance import CloudDepth, SurfaceAttraction
 
 
 class PhysicsLoss:

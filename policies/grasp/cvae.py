@@ -8,7 +8,7 @@
               orthonormalised, joints clamped to the limits)
 
 Test-time adaptation (``tta_steps`` > 0): the sampled grasps are then optimised for
-``tta_steps`` Adam steps on a cost (the penetration phi_o of ``policies.guidance``), as the
+``tta_steps`` Adam steps on a cost (the penetration phi_o of ``policies.grasp.guidance``), as the
 paper's "cVAE + test-time adaptation" post-optimises its samples.
 """
 
@@ -20,9 +20,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from policies.grasp_diffusion import GraspDiffusion
-from policies.networks import ObjectEncoder
-from policies.refine import descend
+from policies.common.networks import ObjectEncoder
+from policies.grasp.grasp_diffusion import GraspDiffusion
+from policies.grasp.refine import descend
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,7 @@ diverge. Sampling maps x back through g = mu + sigma x, then, as the documented 
 Nothing else is changed; a sample can still penetrate or miss the object.
 
 With ``frame="principal"`` the model reads the cloud and writes the grasp in the cloud's
-principal frame (``policies.frames``), trained on grasps mapped into their objects' frames;
+principal frame (``policies.grasp.frames``), trained on grasps mapped into their objects' frames;
 ``decode`` maps a sample back into the object frame.
 """
 
@@ -25,11 +25,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from policies.diffusion import Guidance, eps_loss, make_schedule, sample_ddim, sample_ddpm
-from policies.frames import Frame
-from policies.kinematics import rot6d_to_matrix
-from policies.networks import ObjectEncoder, PoseDenoiser
-
+from policies.common.diffusion import Guidance, eps_loss, make_schedule, sample_ddim, sample_ddpm
+from policies.common.kinematics import rot6d_to_matrix
+from policies.common.networks import ObjectEncoder, PoseDenoiser
+from policies.grasp.frames import Frame
 
 MAX_REACH_M = 0.5  # no grasp root lies farther from the object's origin
 FRAMES = ("object", "principal")

@@ -25,8 +25,7 @@ import numpy as np
 import torch
 
 from harness.api import ObjectAsset, quat_to_matrix
-from policies.kinematics import HandKinematics
-
+from policies.common.kinematics import HandKinematics
 
 
 class ObjectDepth(torch.nn.Module):

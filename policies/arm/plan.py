@@ -15,7 +15,7 @@ plan) as the target. Guidance, on the reverse steps whose t lies in ``window``, 
 
 in the appendix's form (each entry of the gradient step, in the normalised space, clipped at
 ``clip``; the authors' code: scale 0.2, clip 0.1), with phi_p one of
-``policies.plan_guidance.OBJECTIVES`` and phi_o the sphere-model collision cost against the
+``policies.arm.guidance.OBJECTIVES`` and phi_o the sphere-model collision cost against the
 cloud, both read on the first ``guide_frames`` free frames (None: all); phi_o only on the reverse
 steps with t < ``collision_below_t`` (None: every guided step), since it costs most. ``ddim_steps`` samples
 with DDIM on that many steps instead of all T DDPM steps. The sampler of an episode is seeded
@@ -24,43 +24,26 @@ or the order.
 
 ``BCPlanner`` sends q + the model's step at every planning step.
 
-The factories ``diffusion``, ``diffusion_no_guidance`` and ``bc`` return the shipped planners
-as TensorDict modules for ``FrankaClutterEnv`` (``harness.api.PlannerModule``).
+The shipped planners and their settings are made by ``policies.shipped`` (registered as
+``diffusion``, ``diffusion_no_guidance`` and ``bc``); harness wraps them for ``FrankaClutterEnv``.
 """
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from harness.api import arm_description
-from policies import checkpoint
-from policies.diffusion import Guidance
-from policies.kinematics import ArmKinematics
-from policies.plan_guidance import SphereCollision
-from policies.plan_guidance import objective as planning_objective
+from policies.arm.guidance import SphereCollision
+from policies.arm.guidance import objective as planning_objective
+from policies.arm.models import build
+from policies.common import checkpoint
+from policies.common.diffusion import Guidance
+from policies.common.kinematics import ArmKinematics
 
-ROOT = Path(__file__).resolve().parent / "checkpoints"
-FILES = {"diffusion": "arm_diffusion.pt", "bc": "arm_bc.pt"}
 KINDS = {"diffusion": "arm-diffusion", "bc": "arm-bc"}
-
-
-def default_checkpoint(planner: str) -> str:
-    path = ROOT / FILES[planner]
-    if not path.exists():
-        raise checkpoint.CheckpointError(f"no {planner} planner checkpoint is shipped yet ({path}); train one with "
-                                         "python -m policies.train_planner and pass --checkpoint")
-    return str(path)
-
-
-def shipped_settings(planner: str) -> dict:
-    """The tuned keyword arguments of the planner, from ``checkpoints/defaults.json``."""
-    path = ROOT / "defaults.json"
-    d = json.loads(path.read_text()).get(f"arm_{planner}", {}).get("settings", {}) if path.exists() else {}
-    return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
 
 
 def _seed(seed: int, episode) -> int:
@@ -119,14 +102,12 @@ class _Recorder:
 
 
 class DiffusionPlanner(_Recorder):
-    def __init__(self, ckpt: str | None = None, fixed_frames: int = 15, lookahead: int = 1, replan_every: int = 1,
+    def __init__(self, ckpt: str, fixed_frames: int = 15, lookahead: int = 1, replan_every: int = 1,
                  ddim_steps: int | None = None, objective: str = "exp_inv_sum", planning_scale: float = 0.2,
                  collision_scale: float = 0.0, clip: float = 0.1, window: tuple[int, int] = (0, 10**9),
                  collision_points: int = 512, collision_margin: float = 0.02, guide_frames: int | None = None,
                  collision_below_t: int | None = None, seed: int = 0, threads: int | None = 1):
-        from policies.train_planner import build
-
-        self.checkpoint = ckpt or default_checkpoint("diffusion")
+        self.checkpoint = ckpt
         self.model = build(checkpoint.load(self.checkpoint, KINDS["diffusion"]))
         self.settings = {"fixed_frames": fixed_frames, "lookahead": lookahead, "replan_every": replan_every,
                          "ddim_steps": ddim_steps, "objective": objective, "planning_scale": planning_scale,
@@ -192,10 +173,8 @@ class DiffusionPlanner(_Recorder):
 
 
 class BCPlanner(_Recorder):
-    def __init__(self, ckpt: str | None = None, seed: int = 0, threads: int | None = 1):
-        from policies.train_planner import build
-
-        self.checkpoint = ckpt or default_checkpoint("bc")
+    def __init__(self, ckpt: str, seed: int = 0, threads: int | None = 1):
+        self.checkpoint = ckpt
         self.model = build(checkpoint.load(self.checkpoint, KINDS["bc"]))
         self.seed, self.settings = seed, {"seed": seed}
         if threads:
@@ -205,35 +184,3 @@ class BCPlanner(_Recorder):
         self._observe(obs)
         goal = torch.as_tensor(np.asarray(obs["q_goal"]), dtype=torch.float32)
         return self.model.act(self._tokens, goal, self.history(self.model.config.history)).double().numpy()
-
-
-def make(planner: str, ckpt: str | None = None, **params):
-    """A planner by name (``diffusion``, ``diffusion_no_guidance`` or ``bc``), its shipped
-    settings overridden by ``params``."""
-    if planner == "bc":
-        return BCPlanner(ckpt, **params)
-    if planner in ("diffusion", "diffusion_no_guidance"):
-        settings = shipped_settings("diffusion")
-        if planner == "diffusion_no_guidance":
-            settings.update(planning_scale=0.0, collision_scale=0.0)
-        return DiffusionPlanner(ckpt, **{**settings, **params})
-    raise ValueError(f"unknown learned planner {planner!r}; use diffusion, diffusion_no_guidance or bc")
-
-
-def diffusion():
-    """The shipped diffusion planner at its tuned settings, as a FrankaClutterEnv module."""
-    from harness.api import PlannerModule
-
-    return PlannerModule(make("diffusion"))
-
-
-def diffusion_no_guidance():
-    from harness.api import PlannerModule
-
-    return PlannerModule(make("diffusion_no_guidance"))
-
-
-def bc():
-    from harness.api import PlannerModule
-
-    return PlannerModule(make("bc"))

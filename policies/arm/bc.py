@@ -6,7 +6,7 @@ tokens (the planner's scene encoder, weights of its own). A query token made fro
 three attends to the scene tokens through ``layers`` cross-attention layers; a linear head
 gives the step to the next target, normalised per joint by the expert steps' standard
 deviation. Trained by mean-squared error on the expert paths' next waypoints (windows of
-``history + 1`` frames, ``policies.plan_data``); at run time the target is q + step, clipped to
+``history + 1`` frames, ``policies.arm.data``); at run time the target is q + step, clipped to
 the joint limits.
 """
 
@@ -19,9 +19,9 @@ import torch
 from torch import nn
 
 from harness.api import arm_description
-from policies.kinematics import ArmKinematics
-from policies.networks import ObjectEncoder, _Layer
-from policies.trajectory_diffusion import FK_FIRST_BODY, J
+from policies.arm.trajectory_diffusion import FK_FIRST_BODY, J
+from policies.common.kinematics import ArmKinematics
+from policies.common.networks import ObjectEncoder, _Layer
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,7 @@ model's loss on it; the loop owns everything else:
 - the average, with ``ema`` d > 0: w_ema <- d w_ema + (1 - d) w after each step
   (``torch.optim.swa_utils``); the checkpoint's ``model`` is then the average and the raw
   weights are kept as training state (``raw_model``, ``ema_n``);
-- the checkpoint (``policies.checkpoint``), written every ``save_every`` steps and at the end,
+- the checkpoint (``policies.common.checkpoint``), written every ``save_every`` steps and at the end,
   with the optimizer and generator states, the step and the losses; when ``run.out`` exists
   the loop resumes from it, and refuses a shipped checkpoint (no optimizer state), other data
   (``run.data_sha256``), another configuration or other options;
@@ -35,7 +35,7 @@ import torch
 from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 from tqdm import tqdm
 
-from policies import checkpoint
+from policies.common import checkpoint
 
 FOREVER = 10**9  # steps: no step limit, only the wall clock
 

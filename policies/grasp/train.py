@@ -1,9 +1,9 @@
 """Training the grasp generators: seeded, resumable, with a progress bar and a loss log.
 
-    python -m policies.train --kind grasp-diffusion --data data/shadow_train.npz --out CKPT \
+    python -m policies.grasp.train --kind grasp-diffusion --data data/shadow_train.npz --out CKPT \
         [--minutes 30] [--steps N] [--batch 128] [--lr 2e-4] [--lr-decay none|cosine] [--ema 0.999]
         [--schedule cosine] [--seed 0]
-    python -m policies.train --kind grasp-cvae --data data/shadow_train.npz --out CKPT [--beta 0.01]
+    python -m policies.grasp.train --kind grasp-cvae --data data/shadow_train.npz --out CKPT [--beta 0.01]
 
 Adam on the model's loss (eps-prediction for the diffusion model, the beta-weighted ELBO for the cVAE),
 TensorDict batches of data-engine grasps, a few objects per batch, each encoded once.
@@ -11,7 +11,7 @@ TensorDict batches of data-engine grasps, a few objects per batch, each encoded 
 ``--ema d`` keeps an exponential moving average of the weights, which sampling uses. The rate,
 the average, the checkpoint (written every ``--save-every`` steps and at the end; the same
 command resumes from it, and refuses other data, configuration or options) and the loss log
-``OUT.log.csv`` are the shared loop of ``policies.train_loop``. Training stops at ``--steps`` or
+``OUT.log.csv`` are the shared loop of ``policies.common.train_loop``. Training stops at ``--steps`` or
 after ``--minutes`` of wall clock, whichever comes first.
 """
 
@@ -26,35 +26,19 @@ from pathlib import Path
 import torch
 
 from harness.api import InputError, hand_description
-from policies import checkpoint
-from policies.cvae import CVAEConfig, GraspCVAE
-from policies.data import GraspData
-from policies.diffusion import SCHEDULES
-from policies.grasp_diffusion import FRAMES, DiffusionConfig, GraspDiffusion
-from policies.train_loop import FOREVER, Run, check_schedule, fit
-
-KIND = "grasp-diffusion"
-KINDS = {"grasp-diffusion": (DiffusionConfig, GraspDiffusion), "grasp-cvae": (CVAEConfig, GraspCVAE)}
-
-
-def build(ck: dict):
-    """The model of a checkpoint, its weights loaded."""
-    config_cls, model_cls = KINDS[ck["kind"]]
-    try:
-        model = model_cls(config_cls(**ck["config"]), ck["hand"], ck["mean"].numpy(), ck["std"].numpy(),
-                          ck["limits"].numpy())
-        model.load_state_dict(ck["model"])
-    except (KeyError, TypeError, RuntimeError, AttributeError) as e:
-        raise checkpoint.CheckpointError(f"the {ck['kind']} checkpoint does not fit its model: {type(e).__name__}: "
-                                         f"{' '.join(str(e).split())[:200]}") from None
-    return model.eval()
+from policies.common import checkpoint
+from policies.common.diffusion import SCHEDULES
+from policies.common.train_loop import FOREVER, Run, check_schedule, fit
+from policies.grasp.data import GraspData
+from policies.grasp.grasp_diffusion import FRAMES, DiffusionConfig
+from policies.grasp.models import KIND, KINDS
 
 
 def train(data_path: str | Path, out: str | Path, config=DiffusionConfig(), steps: int = FOREVER,
           minutes: float = 30.0, batch: int = 128, lr: float = 2e-4, seed: int = 0, save_every: int = 500,
           progress: bool = True, command: str = "", objects_per_batch: int = 8, lr_decay: str = "none",
           ema: float = 0.0, physics: dict | None = None) -> dict:
-    """``physics``: {"t_max", "w_pen", "w_contact", "points"} adds ``policies.physics_loss``'s
+    """``physics``: {"t_max", "w_pen", "w_contact", "points"} adds ``policies.grasp.physics_loss``'s
     terms (diffusion only), with ``points`` hand surface points."""
     check_schedule(steps, lr_decay, ema)
     options = {"lr": lr, "batch": batch, "objects_per_batch": objects_per_batch, "lr_decay": lr_decay, "ema": ema,
@@ -75,8 +59,8 @@ def train(data_path: str | Path, out: str | Path, config=DiffusionConfig(), step
     groups = [model.group(c) for c in data.clouds]  # the token centres of each object, once
     terms = None
     if physics:
-        from policies.kinematics import HandKinematics
-        from policies.physics_loss import PhysicsLoss
+        from policies.common.kinematics import HandKinematics
+        from policies.grasp.physics_loss import PhysicsLoss
 
         fk = HandKinematics(hand_description(data.hand, int(physics["points"])), dtype=torch.float32)
         terms = PhysicsLoss(fk, data.clouds, int(physics["t_max"]), float(physics["w_pen"]), float(physics["w_contact"]))
@@ -119,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="cosine: decay the rate to 0 over --steps")
     ap.add_argument("--ema", type=float, default=0.0, help="weight-average decay (0: off; e.g. 0.999)")
     ap.add_argument("--physics", default=None, metavar="T_MAX,W_PEN,W_CONTACT[,POINTS]",
-                    help="diffusion only: physics-aware terms on the predicted x0 at t < T_MAX (policies.physics_loss), "
+                    help="diffusion only: physics-aware terms on the predicted x0 at t < T_MAX (policies.grasp.physics_loss), "
                          "e.g. 20,1.0,1.0 (256 hand points unless POINTS)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--save-every", type=int, default=500)
@@ -154,11 +138,11 @@ def main(argv: list[str] | None = None) -> int:
     config = config_cls(**{f.name: getattr(args, f.name) for f in fields(config_cls)})
     try:
         report = train(args.data, args.out, config, args.steps, args.minutes, args.batch, args.lr, args.seed,
-                       args.save_every, not args.quiet, command=" ".join(["python -m policies.train", *(sys.argv[1:] if argv is None else argv)]),
+                       args.save_every, not args.quiet, command=" ".join(["python -m policies.grasp.train", *(sys.argv[1:] if argv is None else argv)]),
                        objects_per_batch=args.objects_per_batch, lr_decay=args.lr_decay, ema=args.ema,
                        physics=physics)
     except (checkpoint.CheckpointError, InputError, ValueError) as e:
-        print(f"policies.train: error: {' '.join(str(e).split())}", file=sys.stderr)
+        print(f"policies.grasp.train: error: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
     print(report)
     return 0

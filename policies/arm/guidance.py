@@ -26,8 +26,8 @@ from typing import Callable
 import numpy as np
 import torch
 
-from policies.kinematics import ArmKinematics
-from policies.networks import farthest_points
+from policies.common.kinematics import ArmKinematics
+from policies.common.networks import farthest_points
 
 D_MIN = 0.1  # rad, L1 over the 7 joints
 

@@ -2,7 +2,7 @@
 
 ``DiffusionGenerator(checkpoint, guidance=lambda, ddim_steps=None)`` samples grasps for an
 object (a built-in name or a mesh path). With ``guidance > 0`` each reverse step whose t lies
-in ``window`` is pushed down the gradient of the penetration cost phi_o (``policies.guidance``)
+in ``window`` is pushed down the gradient of the penetration cost phi_o (``policies.grasp.guidance``)
 in the normalised pose space, in the paper's form (``form="variance"``: lambda times the step's
 posterior variance, the gradient's norm clipped per sample at ``clip``) or the appendix's
 (``form="appendix"``: lambda grad, each entry clipped at ``clip``), on all dimensions or on
@@ -15,38 +15,29 @@ observation a policy is given (``CloudPenetrationCost``); ``penetration="exact"`
 object's convex parts, the metric's own geometry (the paper's form, an SDF of the mesh; a
 labelled setting, not the shipped one).
 
-Two last steps (issue 21), on the same cost phi (its penetration term as ``penetration`` says,
+Two last steps, on the same cost phi (its penetration term as ``penetration`` says,
 with the ``attraction`` and ``self_penetration`` weights): ``rank=k`` draws k n samples and
-keeps the n with the lowest phi (``policies.refine.cheapest``); ``refine_steps`` > 0 then
-descends phi on each kept grasp with Adam at ``refine_lr`` (``policies.refine.descend``).
+keeps the n with the lowest phi (``policies.grasp.refine.cheapest``); ``refine_steps`` > 0 then
+descends phi on each kept grasp with Adam at ``refine_lr`` (``policies.grasp.refine.descend``).
 
-``write_grasps`` seeds the k-th object of its list with (seed, k): a run repeats row for row,
-and an object's grasps depend on its place in the list, not on the other objects' samples.
-
-``GeneratorModule(generator)`` is the same generator as a TensorDict module for
-``GraspEnv``: it reads ``cloud`` (the observation; the diffusion generator samples from it),
-``object`` (the object's name) and ``episode`` and writes ``action``,
-batched; the rows of one object in a batch are sampled together, from a generator seeded by
-(seed, the first episode of those rows), so the same batch of episodes gives the same grasps
-(a different batching of the same episodes may not). It samples for the generator's own hand
-at scale 1.
+They are generators in harness's sense (``harness.grasp.generators``: ``hand``, ``source``,
+``generate``, ``generate_from_cloud``): ``harness.grasp.generators.write_grasps`` writes their
+grasp files and ``harness.envs.modules.GeneratorModule`` makes them GraspEnv modules.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import torch
-from tensordict.nn import TensorDictModuleBase
 
 from harness.api import hand_description, resolve_object
-from policies import checkpoint
-from policies.data import asset_cloud
-from policies.diffusion import Guidance
-from policies.guidance import CloudPenetrationCost, GraspCost, PenetrationCost, SelfPenetration, SurfaceAttraction
-from policies.kinematics import HandKinematics
-from policies.refine import cheapest, descend
-from policies.train import KIND, build
-
+from policies.common import checkpoint
+from policies.common.diffusion import Guidance
+from policies.common.kinematics import HandKinematics
+from policies.grasp.data import asset_cloud
+from policies.grasp.guidance import CloudPenetrationCost, GraspCost, PenetrationCost, SelfPenetration, SurfaceAttraction
+from policies.grasp.models import KIND, build
+from policies.grasp.refine import cheapest, descend
 
 GUIDED_DIMS = ("all", "fingers")
 PENETRATION = ("exact", "cloud")  # phi_o from the object's parts, or from the observed cloud alone
@@ -177,58 +168,3 @@ class CVAEGenerator:
             cost = PenetrationCost(obj, self.fk) if self.penetration == "exact" else CloudPenetrationCost(cloud, self.fk)
         g = torch.Generator().manual_seed(int(seed))
         return self.model.sample(cloud, n, g, cost, self.tta_steps, self.tta_lr).double().numpy()
-
-
-def write_grasps(generator, objects: list[str], n_per_object: int, out, seed: int = 0, scale: float = 1.0) -> dict:
-    """A grasp file of ``n_per_object`` samples per object, that grasp-eval scores unchanged;
-    object k's samples come from seed (seed, k), so one object's grasps do not depend on the others."""
-    import json
-    import time
-    from pathlib import Path
-
-    rows, names, seconds = [], [], 0.0
-    for k, o in enumerate(objects):
-        t = time.perf_counter()
-        rows.append(generator.generate(o, n_per_object, seed=seed * 1_000_003 + k, scale=scale))
-        seconds += time.perf_counter() - t
-        names += [o] * n_per_object
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    extra = {"object_scale": np.asarray([scale if o.lower().endswith((".obj", ".stl", ".ply")) else 1.0
-                                         for o in names])} if scale != 1.0 else {}
-    tmp = out.with_name(out.stem + ".tmp.npz")
-    np.savez(tmp, qpos=np.concatenate(rows), object=np.asarray(names), hand=np.asarray(generator.hand),
-             made_by=np.asarray(json.dumps({**generator.source, "seed": seed}, sort_keys=True)), **extra)
-    tmp.replace(out)
-    n = len(names)
-    return {"out": str(out), "n_grasps": n, "seconds": round(seconds, 2), "samples_per_s": round(n / seconds, 2)}
-
-
-class GeneratorModule(TensorDictModuleBase):
-    def __init__(self, generator, seed: int = 0):
-        super().__init__()
-        self.generator, self.seed = generator, seed
-        self.in_keys, self.out_keys = ["cloud", "object", "episode"], ["action"]
-
-    def forward(self, td):
-        names = td.get("object").tolist() if hasattr(td.get("object"), "tolist") else list(td.get("object"))
-        if isinstance(names, str):
-            names = [names]
-        episodes = td["episode"].reshape(-1).tolist()
-        clouds = td.get("cloud") if "cloud" in td.keys() else None
-        if clouds is not None:
-            if clouds.shape[-1] != 6:
-                raise ValueError(f"td['cloud'] has shape {tuple(clouds.shape)}: the generators read points with "
-                                 "normals, (..., N, 6)")
-            clouds = clouds.reshape(len(names), -1, 6)
-        out = np.zeros((len(names), hand_description(self.generator.hand).dim))
-        for name in dict.fromkeys(names):
-            rows = [i for i, n in enumerate(names) if n == name]
-            seed = self.seed * 1_000_003 + min(episodes[i] for i in rows)
-            if clouds is not None and hasattr(self.generator, "generate_from_cloud"):
-                obj = resolve_object(name) if getattr(self.generator, "penetration", "cloud") == "exact" else None
-                out[rows] = self.generator.generate_from_cloud(clouds[rows[0]], len(rows), seed=seed, obj=obj)
-            else:
-                out[rows] = self.generator.generate(name, len(rows), seed=seed)
-        td["action"] = torch.as_tensor(out).reshape(*td.batch_size, -1)
-        return td

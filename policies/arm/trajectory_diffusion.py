@@ -14,7 +14,7 @@ tokens (a PointNet over the 4,096-point cloud, ``ObjectEncoder`` without normals
 
 Planning is inpainting: the first k frames are the observed history, held clean in x_t and
 left out of the loss in training (k drawn per window from 1 .. ``max_fixed``, 0 meaning
-H - 1), and held fixed at every reverse step in sampling (``policies.diffusion``), so one model
+H - 1), and held fixed at every reverse step in sampling (``policies.common.diffusion``), so one model
 serves any k. With ``fk_features`` each frame token also reads the positions of the arm's
 links at that frame's joints (``ArmKinematics``), so cross-attention can compare where the arm
 is with where the scene's tokens are.
@@ -33,9 +33,9 @@ import torch
 from torch import nn
 
 from harness.api import arm_description
-from policies.diffusion import Guidance, eps_loss, make_schedule, sample_ddim, sample_ddpm
-from policies.kinematics import ArmKinematics
-from policies.networks import ObjectEncoder, TrajectoryDenoiser
+from policies.common.diffusion import Guidance, eps_loss, make_schedule, sample_ddim, sample_ddpm
+from policies.common.kinematics import ArmKinematics
+from policies.common.networks import ObjectEncoder, TrajectoryDenoiser
 
 J = 7
 MAX_STEP_RAD = 0.06  # per joint and frame; the expert's waypoints are at most 0.05 rad apart

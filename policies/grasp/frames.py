@@ -24,9 +24,8 @@ does not depend on which one a sample picks.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import itertools
+from dataclasses import dataclass
 
 import torch
 

@@ -1,0 +1,1 @@
+"""Grasp generation: the SceneDiffuser grasp DDPM, the cVAE baseline, their guidance, generators and training."""
