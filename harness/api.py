@@ -1,5 +1,9 @@
 """The public API that generators (``policies/``) and other users' code build on.
 
+It imports no TorchRL: the TorchRL side (the environments, ``PlannerModule`` and
+``GeneratorModule``, which wrap any planner or generator, or a registered name) is
+``harness.envs``.
+
 Everything here is stable; the rest of ``harness`` is internal and may change.
 
     grasp files        load_grasp_file, GraspFile, InputError, validate_grasp
@@ -15,8 +19,6 @@ Everything here is stable; the rest of ``harness`` is internal and may change.
     planning           ExecConfig (execution settings: history length, success tolerance)
     generators         write_grasps (any generator -> a grasp file; the contract in
                        harness.grasp.generators)
-    TorchRL modules    PlannerModule (a planner as a FrankaClutterEnv module), GeneratorModule
-                       (a generator as a GraspEnv module); both take a registered name too
     plug-ins           registry (planners and generators by name: entry points, module:factory)
     errors             HarnessError, the base of every error harness raises on purpose
 """
@@ -26,7 +28,6 @@ from harness.arm.dataset import DatasetError, load_problems, load_scene, load_tr
 from harness.arm.execute import ExecConfig
 from harness.armmodel import ArmDescription, arm_description
 from harness.contract import ARM_OBS_KEYS, GRASP_OBS_KEYS, GraspFile, InputError, load_grasp_file, validate_grasp
-from harness.envs.modules import GeneratorModule, PlannerModule
 from harness.errors import HarnessError
 from harness.grasp.evaluate import evaluate_file
 from harness.grasp.generators import write_grasps
@@ -39,4 +40,4 @@ __all__ = ["ARM_OBS_KEYS", "GRASP_OBS_KEYS", "GraspFile", "InputError", "load_gr
            "evaluate_file", "get_protocol", "HandDescription", "hand_description", "ObjectAsset", "Part",
            "expand_object_refs", "object_names", "resolve_object", "quat_to_matrix", "ArmDescription",
            "arm_description", "DatasetError", "load_problems", "load_scene", "load_trajectories", "scene_ids",
-           "ExecConfig", "PlannerModule", "GeneratorModule", "write_grasps", "registry", "HarnessError"]
+           "ExecConfig", "write_grasps", "registry", "HarnessError"]

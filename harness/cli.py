@@ -71,9 +71,11 @@ def cmd_grasp_eval(args) -> int:
             objects = list(object_names(args.objects))
         except ValueError as e:
             raise InputError(str(e)) from None
-        args.grasps = grasps_from_policy(grasp_policy(args.policy), objects, args.n_per_object,
+        options = _params(args.policy_param)
+        source = args.policy + (f" {json.dumps(options, sort_keys=True)}" if options else "")  # a rerun must match
+        args.grasps = grasps_from_policy(grasp_policy(args.policy, options), objects, args.n_per_object,
                                          Path(args.out) / "policy_grasps.npz", hand=args.hand or "shadow",
-                                         source=args.policy)
+                                         source=source)
     summary = evaluate_file(args.grasps, args.out, _protocol(args), hand=args.hand,
                             workers=args.workers, stats=args.stats, progress=not args.quiet,
                             backend=backend)
@@ -334,6 +336,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--policy", default=None, metavar="NAME",
                    help="score a policy instead of a file: a registered generator (`harness plugins`), or "
                         "module:factory returning a generator or a TensorDict module that answers GraspEnv observations")
+    e.add_argument("--policy-param", action="append", default=[], metavar="KEY=VALUE",
+                   help="with --policy: a keyword argument of its factory (VALUE in JSON), e.g. tta_steps=10 or "
+                        "train=data/train.npz for copy; repeatable")
     e.add_argument("--objects", default="test", help="with --policy: a split (train, val, test, novel, train48, all) or names")
     e.add_argument("--n-per-object", type=int, default=8, help="with --policy: grasps asked per object")
     e.add_argument("--out", required=True, help="results directory (reruns resume)")

@@ -45,7 +45,7 @@ class DemoSize:
 
 
 FULL = DemoSize(("box_04", "union_03", "convex_03"), 10, 8, 4, 2, 5, 1, video_every=1)
-QUICK = DemoSize(("box_04",), 4, 2, 2, 1, 1, 1, max_steps=30, video_every=8, video_size=(160, 120))
+QUICK = DemoSize(("box_04",), 4, 2, 2, 1, 1, 1, max_steps=20, video_every=8, video_size=(160, 120))
 DEMO_OBJECTS = list(FULL.objects)
 
 
@@ -58,11 +58,14 @@ def _registered(kind: str, names: tuple[str, ...]) -> list[str]:
     """The registered ones among ``names``; each left out gets a line saying so."""
     from harness import registry
 
-    known = registry.registered(kind)
+    out = []
     for name in names:
-        if name not in known:
-            print(f"harness demo: {kind} {name} skipped: not registered (`harness plugins`)", file=sys.stderr)
-    return [n for n in names if n in known]
+        try:
+            registry.find(kind, name)
+            out.append(name)
+        except registry.RegistryError as e:  # not registered, or registered twice
+            print(f"harness demo: {kind} {name} skipped: {one_line(e)}", file=sys.stderr)
+    return out
 
 
 def _available(kind: str, names: tuple[str, ...]) -> dict:

@@ -17,8 +17,9 @@ plain object; harness wraps it where it needs more (a TorchRL module, a worker p
     generator   ``hand`` (str), ``source`` (dict) and generate(obj, n, seed, scale) -> (n, 9 + J)
                 grasp vectors (``harness.grasp.generators``)
 
-An unknown name fails in one line that lists the known ones; a name that two distributions
-register fails until one of them is named by ``module:factory``.
+An unknown name fails in one line that lists the known ones. A name registered twice (by two
+distributions, or by a distribution and harness's built-ins) fails until one of them is named by
+``module:factory``: a plug-in cannot quietly replace another's planner, nor a built-in one.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import metadata
 
-from harness.errors import HarnessError
+from harness.errors import HarnessError, one_line
 
 GROUPS = {"planner": "harness.planners", "generator": "harness.generators"}
 BUILTIN = {
@@ -77,7 +78,7 @@ def _entry_points(kind: str) -> list[Entry]:
     for ep in metadata.entry_points(group=GROUPS[kind]):
         dist = getattr(ep, "dist", None)
         origin = f"{dist.name} {dist.version}" if dist is not None else "an entry point"
-        out.append(Entry(kind, ep.name, ep.value.replace(" ", ""), origin))
+        out.append(Entry(kind, ep.name, f"{ep.module}:{ep.attr}", origin))
     return out
 
 
@@ -133,8 +134,6 @@ def make(kind: str, spec: str, options: dict | None = None):
         pass
     try:
         return factory(**options)
-    except TypeError as e:  # a factory that forwards **options to a class that refuses one
-        if "keyword argument" not in str(e):
-            raise
+    except TypeError as e:  # an option the class behind **options refuses, or one of the wrong type
         given = ", ".join(sorted(options)) or "none"
-        raise RegistryError(f"{kind} {spec!r} does not take the options given ({given}): {e}") from None
+        raise RegistryError(f"{kind} {spec!r} with the options given ({given}): {one_line(e)}") from None

@@ -27,6 +27,7 @@ from harness.grasp.protocol import DEFAULT, get_protocol
 from harness.grasp.squeeze import closing
 from harness.grasp.synth import synthesize
 from harness.parallel import run_together
+from harness.sim.hands import get_hand
 from harness.sim.scene import scene_for
 
 
@@ -34,7 +35,7 @@ def _bare_loop(path: str, indices: list[int], protocol_name: str, barrier, out) 
     gf, protocol = load_grasp_file(path), get_protocol(protocol_name)
     starts = []
     for i in indices:
-        scene, _ = scene_for(gf.hand or "shadow", gf.objects[i])
+        scene, _ = scene_for(get_hand(gf.hand or "shadow"), gf.objects[i])
         m, d = protocol_model(scene, protocol)
         scene.set_grasp(d, gf.qpos[i], model=m)
         plan = closing(scene, d, gf.qpos[i], protocol)

@@ -48,7 +48,7 @@ def make_grasp_env(seed: int = 0, worker: int = 0, workers: int = 1):
 
 
 def make_grasp_policy():
-    from harness.api import GeneratorModule
+    from harness.envs import GeneratorModule
 
     return GeneratorModule("diffusion")
 

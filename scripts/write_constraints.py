@@ -32,20 +32,21 @@ def closure(root: str, extras: set[str]) -> dict[str, str]:
     """name -> installed version, for ``root`` and everything it requires with ``extras``."""
     env = default_environment()
     seen: dict[str, str] = {}
+    visited: set[tuple[str, frozenset]] = set()  # (package, extras) pairs already followed
     todo = [(root, frozenset(extras))]
     while todo:
         name, want = todo.pop()
+        if (_norm(name), want) in visited:
+            continue
+        visited.add((_norm(name), want))
         try:
             dist = metadata.distribution(name)
         except metadata.PackageNotFoundError:
             continue  # an optional requirement whose marker holds but which is not installed
-        key = _norm(dist.metadata["Name"])
-        first = key not in seen
-        seen[key] = dist.version.split("+")[0]  # 2.13.0+cpu -> 2.13.0: the pin matches any local build
+        seen[_norm(dist.metadata["Name"])] = dist.version.split("+")[0]  # 2.13.0+cpu -> 2.13.0: any local build
         for line in dist.requires or []:
             req = Requirement(line)
-            ok = [req.marker is None or req.marker.evaluate({**env, "extra": e}) for e in (want or {""})]
-            if any(ok) and (first or req.extras):
+            if any(req.marker is None or req.marker.evaluate({**env, "extra": e}) for e in ("", *want)):
                 todo.append((req.name, frozenset(req.extras)))
     seen.pop(_norm(root), None)
     return dict(sorted(seen.items()))
@@ -57,8 +58,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="constraints.txt")
     args = ap.parse_args(argv)
     pins = closure(ROOT_DIST, {e for e in args.extras.split(",") if e})
-    head = (f"# The tested versions (python scripts/write_constraints.py --extras {args.extras}), Python "
-            f"{sys.version.split()[0]}.\n# Install with: pip install -c constraints.txt -e \".[{args.extras}]\"\n")
+    py = ".".join(sys.version.split()[0].split(".")[:2])
+    head = (f"# The tested versions (python scripts/write_constraints.py --extras {args.extras}), for Python {py}\n"
+            f"# (these numpy and scipy releases need Python >= 3.11). Install with:\n"
+            f"#   pip install torch==2.13.0 && pip install -c constraints.txt -e \".[{args.extras}]\"\n")
     with open(args.out, "w") as f:
         f.write(head + "".join(f"{n}=={v}\n" for n, v in pins.items()))
     print(f"wrote {len(pins)} pins to {args.out}")

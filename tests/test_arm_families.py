@@ -23,8 +23,8 @@ def _problems(sid: int, family: str, n: int = 3):
                                config=ProblemConfig(mix=((family, 1.0),)))
 
 
-@pytest.mark.parametrize("family", LOW)
-def test_a_family_repeats_with_its_seed(family):
+@pytest.mark.parametrize("family", [pytest.param(f, marks=pytest.mark.slow) if f == "across" else f for f in LOW])
+def test_a_family_repeats_with_its_seed(family):  # across: 38 s of IK retries; its solutions are tested below
     a = _problems(2, family)[1]
     b = _problems(2, family)[1]
     assert a and [p.to_dict() for p in a] == [p.to_dict() for p in b]

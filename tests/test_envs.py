@@ -7,7 +7,6 @@ from tensordict.nn import TensorDictModuleBase
 from torchrl.envs import ParallelEnv, SerialEnv
 from torchrl.envs.utils import check_env_specs
 
-from harness.arm.dataset import make_dataset
 from harness.arm.evaluate import evaluate_planner
 from harness.contract import ARM_OBS_KEYS, GRASP_OBS_KEYS
 from harness.envs import FrankaClutterEnv, GraspEnv, GraspFilePlayer, PlannerModule
@@ -28,10 +27,8 @@ def l2_module():
 
 
 @pytest.fixture(scope="module")
-def clutter(tmp_path_factory):
-    root = tmp_path_factory.mktemp("envclutter") / "ds"
-    make_dataset(root, n_scenes=2, n_test=1, trajectories_per_scene=2, workers=1, progress=False)
-    return root
+def clutter(clutter_small):
+    return clutter_small
 
 
 @pytest.mark.parametrize("batch", [(), (2,)])
@@ -47,8 +44,7 @@ def test_observation_specs_hold_the_contracts_keys():
 
 
 def test_specs_pass_under_parallel_and_serial_env():
-    check_env_specs(ParallelEnv(2, grasp_env))
-    check_env_specs(ParallelEnv(2, clutter_env))
+    check_env_specs(ParallelEnv(2, clutter_env))  # the grasp env in worker processes: test_collectors_run_both_envs
     check_env_specs(SerialEnv(2, grasp_env))
 
 

@@ -49,11 +49,31 @@ def test_harness_never_imports_policies():
     assert not bad, bad
 
 
-def test_policies_use_only_the_public_api():
-    bad = [(str(f.relative_to(ROOT)), line, name) for f in _files("policies") for name, line in _imports(f)
+def test_policies_and_the_example_plugin_use_only_the_public_api():
+    bad = [(str(f.relative_to(ROOT)), line, name) for pkg in ("policies", "examples") for f in _files(pkg)
+           for name, line in _imports(f)
            if name.split(".")[0] == "harness" and name not in ("harness", "harness.api")
            and not name.startswith("harness.api.")]
     assert not bad, bad
+
+
+def _closure(graph: dict[str, set[str]], start: str) -> set[str]:
+    seen, todo = set(), [start]
+    while todo:
+        m = todo.pop()
+        if m not in seen:
+            seen.add(m)
+            todo += graph.get(m, ())
+    return seen
+
+
+def test_sampling_and_planning_import_no_training_code():
+    graph = _graph()
+    training = {"policies.grasp.train", "policies.arm.train", "policies.common.train_loop"}
+    for user in ("policies.shipped", "policies.grasp.generate", "policies.arm.plan"):
+        reached = _closure(graph, user)
+        assert "policies.common.checkpoint" in reached and not reached & training, (user, reached & training)
+    assert training <= _closure(graph, "policies.grasp.train") | _closure(graph, "policies.arm.train")
 
 
 def _graph() -> dict[str, set[str]]:

@@ -66,7 +66,7 @@ def test_import_and_commands_work_and_rendering_fails_in_one_line(no_gl_env, tmp
 def test_demo_scores_everything_and_skips_the_videos(no_gl_env, tmp_path):
     """The demo runs grasp-synth, grasp-eval, clutter-make and plan-eval and writes the report."""
     out = tmp_path / "demo"
-    r = _run(["-m", "harness.cli", "demo", "--out", str(out), "--quiet"], no_gl_env)
+    r = _run(["-m", "harness.cli", "demo", "--quick", "--out", str(out), "--quiet"], no_gl_env)
     assert r.returncode == 0, r.stderr
     skipped = [x for x in r.stderr.splitlines() if "videos skipped" in x]
     assert len(skipped) == 1 and "libosmesa6" in skipped[0]

@@ -26,6 +26,7 @@ def test_builtin_splits_are_disjoint_with_300_training_objects_in_10_families():
     assert set(split["novel"]) <= set(builtin_objects())
 
 
+@pytest.mark.slow  # 36 s of ICP; the split is fixed in code, so this changes only with the objects or the distance
 def test_novel_objects_are_farther_from_training_than_the_test_objects():
     """The split's definition, on the shipped distance (Chamfer after aligning principal axes):
     every novel object is farther from every training object than the 90th percentile of the

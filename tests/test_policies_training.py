@@ -188,8 +188,7 @@ def test_grasp_gen_writes_files_grasp_eval_scores_and_repeats_with_a_seed(tiny_c
 
 
 def test_the_generator_module_fills_a_batched_grasp_env(tiny_ckpt):
-    from harness.api import GeneratorModule
-    from harness.envs import GraspEnv
+    from harness.envs import GeneratorModule, GraspEnv
     from policies.grasp.generate import DiffusionGenerator
 
     env = GraspEnv(objects=["box_00", "union_03"], batch_size=(4,))
@@ -210,8 +209,7 @@ def test_the_generator_module_fills_a_batched_grasp_env(tiny_ckpt):
 def test_the_generator_module_reads_the_observed_cloud_and_nothing_else(tiny_ckpt):
     """The module's grasps are ``generate_from_cloud`` of the observation: a turned cloud turns
     the result, and a cloud without normals or an exact cost without the object fail in one line."""
-    from harness.api import GeneratorModule
-    from harness.envs import GraspEnv
+    from harness.envs import GeneratorModule, GraspEnv
     from policies.grasp.generate import DiffusionGenerator
 
     gen = DiffusionGenerator(str(tiny_ckpt), ddim_steps=5)

@@ -37,10 +37,8 @@ def _rows(path, drop=("planning_time_ms_per_step",)):
 
 
 @pytest.fixture(scope="module")
-def clutter(tmp_path_factory):
-    root = tmp_path_factory.mktemp("rayclutter") / "local"
-    make_dataset(root, n_scenes=2, n_test=1, trajectories_per_scene=2, workers=1, progress=False)
-    return root
+def clutter(clutter_small):
+    return clutter_small
 
 
 def test_clutter_make_on_ray_writes_the_local_files_byte_for_byte(clutter, tmp_path):
@@ -190,6 +188,7 @@ def test_a_cluster_address_where_nothing_listens_is_refused_at_once(clutter, tmp
     assert not (tmp_path / "x").exists()
 
 
+@pytest.mark.slow  # 30 s and 45 s: a Ray instance and two remote collectors; the local collectors are test_envs.py's
 @pytest.mark.parametrize("env, frames, first_batch", [("clutter", 40, "[(0, 0), (1, 1)]"), ("grasp", 4, "[0, 5]")])
 def test_the_collector_example_collects_both_envs_with_torchrls_ray_collector(tmp_path, env, frames, first_batch):
     from pathlib import Path

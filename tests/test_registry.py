@@ -91,7 +91,7 @@ def test_unknown_names_bad_options_and_bad_targets_fail_in_one_line(capsys):
     assert isinstance(e.value, HarnessError) and isinstance(e.value, ValueError)
     with pytest.raises(registry.RegistryError, match=r"does not take the options given \(speed\)"):
         registry.make("planner", "l2", {"speed": 1.0})
-    with pytest.raises(registry.RegistryError, match="does not take the options given"):
+    with pytest.raises(registry.RegistryError, match=r"with the options given \(guidance\).*unexpected keyword"):
         registry.make("generator", "cvae", {"guidance": 1.0})  # a factory that forwards **options
     with pytest.raises(registry.RegistryError, match="cannot be loaded"):
         registry.make("planner", "no_such_module_here:make")
@@ -101,6 +101,11 @@ def test_unknown_names_bad_options_and_bad_targets_fail_in_one_line(capsys):
     assert main(["plan-eval", "--planner", "l3", "--scenes", "nowhere", "--out", "x"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("harness plan-eval: error: unknown planner 'l3'") and "\n" not in err
+    # a value of the wrong type (not JSON, so kept as a string) fails in one line too, not in a traceback
+    assert main(["grasp-gen", "--generator", "diffusion", "--param", "rank=4x", "--objects", "box_04",
+                 "--out", "x.npz"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("harness grasp-gen: error: generator 'diffusion' with the options given") and "\n" not in err
 
 
 def test_harness_plugins_lists_every_name_and_where_it_comes_from(plugin, capsys):

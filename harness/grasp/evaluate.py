@@ -50,7 +50,8 @@ def _load_mesh(ref: str) -> tuple[str, str | None]:
 
 
 def _task(args) -> dict:
-    index, hand, obj_ref, scale, q, proto = args
+    index, hand_name, obj_ref, scale, q, proto = args  # the name, not the HandSpec: a row's task stays small
+    hand = get_hand(hand_name)
     try:
         scene_for(hand, obj_ref, scale)
     except Exception as e:  # noqa: BLE001 - e.g. convex parts MuJoCo refuses to compile
@@ -178,7 +179,7 @@ def evaluate_file(
                 if err is not None:
                     reject(i, err)
                 else:
-                    todo.append((i, spec, gf.objects[i], gf.scales[i], gf.qpos[i].tolist(), proto))
+                    todo.append((i, spec.name, gf.objects[i], gf.scales[i], gf.qpos[i].tolist(), proto))
             todo.sort(key=lambda t: (t[2], t[3], t[0]))  # object locality: one compile per object per worker
             with tqdm(total=len(gf.qpos), initial=len(gf.qpos) - len(todo), desc="grasp-eval",
                       disable=not progress, unit="grasp", file=sys.stderr) as bar:
