@@ -24,6 +24,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from harness import registry
 from harness.errors import HarnessError, one_line
 
 
@@ -45,7 +46,7 @@ class DemoSize:
 
 
 FULL = DemoSize(("box_04", "union_03", "convex_03"), 10, 8, 4, 2, 5, 1, video_every=1)
-QUICK = DemoSize(("box_04",), 4, 2, 2, 1, 1, 1, max_steps=20, video_every=8, video_size=(160, 120))
+QUICK = DemoSize(("box_04",), 4, 2, 2, 1, 2, 1, max_steps=20, video_every=8, video_size=(160, 120))
 DEMO_OBJECTS = list(FULL.objects)
 
 
@@ -56,28 +57,12 @@ REFERENCE_PLANNERS = ("l2", "ompl")  # cheap per step: every problem of the set;
 
 def _registered(kind: str, names: tuple[str, ...]) -> list[str]:
     """The registered ones among ``names``; each left out gets a line saying so."""
-    from harness import registry
-
     out = []
     for name in names:
         try:
             registry.find(kind, name)
             out.append(name)
         except registry.RegistryError as e:  # not registered, or registered twice
-            print(f"harness demo: {kind} {name} skipped: {one_line(e)}", file=sys.stderr)
-    return out
-
-
-def _available(kind: str, names: tuple[str, ...]) -> dict:
-    """The registered ones among ``names``, built; one that cannot be built (its checkpoint not
-    shipped, say) is left out with a line saying why."""
-    from harness import registry
-
-    out = {}
-    for name in _registered(kind, names):
-        try:
-            out[name] = registry.make(kind, name)
-        except HarnessError as e:
             print(f"harness demo: {kind} {name} skipped: {one_line(e)}", file=sys.stderr)
     return out
 
@@ -109,9 +94,14 @@ def run_demo(out: str | Path = "results/demo", workers: int = 2, progress: bool 
     from harness.grasp.generators import write_grasps
 
     generated = {}
-    for name, gen in _available("generator", DEMO_GENERATORS).items():
+    for name in _registered("generator", DEMO_GENERATORS):
         path = out / "data" / f"gen_{name}.npz"
-        if not path.exists():
+        if not path.exists():  # built only when its grasps are still to sample
+            try:
+                gen = registry.make("generator", name)
+            except HarnessError as e:  # its checkpoint not shipped, say
+                print(f"harness demo: generator {name} skipped: {one_line(e)}", file=sys.stderr)
+                continue
             write_grasps(gen, objects, size.gen_per_object, path, seed=0)
         generated[name] = evaluate_file(path, out / f"gen_{name}", protocol, workers=workers, progress=progress)
     scenes = out / "data" / "clutter"

@@ -4,6 +4,11 @@ import numpy as np
 import pytest
 
 os.environ.setdefault("MUJOCO_GL", "osmesa")
+if os.environ.get("PYTEST_XDIST_WORKER"):  # two test workers on two cores: one thread each, not two each
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    import torch
+
+    torch.set_num_threads(1)
 
 
 @pytest.fixture(scope="session", autouse=True)

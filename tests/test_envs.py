@@ -1,3 +1,4 @@
+import functools
 import json
 
 import numpy as np
@@ -43,8 +44,9 @@ def test_observation_specs_hold_the_contracts_keys():
         assert not missing, f"{type(env).__name__} lacks {missing}"
 
 
-def test_specs_pass_under_parallel_and_serial_env():
-    check_env_specs(ParallelEnv(2, clutter_env))  # the grasp env in worker processes: test_collectors_run_both_envs
+def test_specs_pass_under_parallel_and_serial_env(clutter):
+    # the grasp env in worker processes: test_collectors_run_both_envs
+    check_env_specs(ParallelEnv(2, functools.partial(clutter_env, scenes=str(clutter))))
     check_env_specs(SerialEnv(2, grasp_env))
 
 
@@ -242,34 +244,6 @@ def test_video_recorder_writes_a_playable_mp4(tmp_path):
     (video,) = tmp_path.rglob("plan_*.mp4")
     frames = list(imageio.get_reader(video, format="FFMPEG").iter_data())
     assert len(frames) >= 4 and frames[0].shape == (96, 128, 3) and frames[-1].std() > 5
-
-
-def test_demo_writes_its_files(tmp_path):
-    """The demo's every step on its quick set (the full demo is the README's command, not a test)."""
-    import dataclasses
-
-    from harness.demo import QUICK, run_demo
-    from policies.shipped import is_shipped
-
-    size = dataclasses.replace(QUICK, trajectories_per_scene=2)  # two problems: the learned planners get one
-    report = run_demo(tmp_path / "demo", workers=1, progress=False, size=size)
-    for f in ("grasp/summary.json", "plan_l2/summary.json", "plan_ompl/summary.json", "videos/grasp_push.mp4",
-              "videos/plan_ompl.mp4", "report.md", "report.html"):
-        assert (tmp_path / "demo" / f).stat().st_size > 0, f
-    assert report["grasp"]["success_rate"] == 1.0  # the data engine keeps only grasps that pass
-    html = (tmp_path / "demo" / "report.html").read_text()
-    assert html.count("data:image/png;base64") >= 5
-    md = (tmp_path / "demo" / "report.md").read_text()
-    if is_shipped("diffusion") and is_shipped("cvae"):  # the shipped generators, in one comparison table
-        for name in ("diffusion", "diffusion_no_guidance", "cvae"):
-            assert report[f"gen_{name}"]["n_grasps"] == size.gen_per_object
-        table = md[md.index("## Grasp sources compared"):].split("\n\n")[1]
-        assert all(f"| {d} |" in table for d in ("grasp", "gen_cvae", "gen_diffusion", "gen_diffusion_no_guidance"))
-    table = md[md.index("## Planners compared"):].split("\n\n")[1]
-    shipped = [p for p in ("diffusion", "diffusion_no_guidance", "bc") if is_shipped("arm_" + p.split("_")[0])]
-    for p in ("l2", "ompl", *shipped):  # the learned planners beside l2 and ompl, in one table
-        assert f"| plan_{p} |" in table
-        assert report[f"plan_{p}"]["n_problems"] == (1 if p in shipped else 2)
 
 
 class FarAwayGrasps(TensorDictModuleBase):

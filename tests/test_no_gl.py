@@ -63,12 +63,39 @@ def test_import_and_commands_work_and_rendering_fails_in_one_line(no_gl_env, tmp
     assert len(lines) == 1, r.stderr
 
 
-def test_demo_scores_everything_and_skips_the_videos(no_gl_env, tmp_path):
-    """The demo runs grasp-synth, grasp-eval, clutter-make and plan-eval and writes the report."""
+def test_the_demo_without_gl_skips_only_the_videos_and_a_rerun_with_gl_adds_them(no_gl_env, tmp_path):
+    """The demo's every step on its quick set (the full demo is the README's command, not a test):
+    with no GL, everything but the videos, and one line saying so; run again with GL into the
+    same folder, it resumes every step and renders the videos."""
+    from harness.demo import QUICK, run_demo
+    from policies.shipped import is_shipped
+
     out = tmp_path / "demo"
-    r = _run(["-m", "harness.cli", "demo", "--quick", "--out", str(out), "--quiet"], no_gl_env)
+    r = _run(["-m", "harness.cli", "demo", "--quick", "--workers", "1", "--out", str(out), "--quiet"], no_gl_env)
     assert r.returncode == 0, r.stderr
     skipped = [x for x in r.stderr.splitlines() if "videos skipped" in x]
     assert len(skipped) == 1 and "libosmesa6" in skipped[0]
     assert (out / "report.html").exists() and (out / "plan_ompl" / "summary.json").exists()
     assert not (out / "videos").exists()
+    rows = out / "plan_l2" / "plans.jsonl"
+    written = rows.read_bytes()  # with each episode's planning time: a rescored row would differ
+
+    report = run_demo(out, workers=1, progress=False, size=QUICK)
+    assert rows.read_bytes() == written  # resumed, not scored again
+    for f in ("grasp/summary.json", "plan_l2/summary.json", "plan_ompl/summary.json", "videos/grasp_push.mp4",
+              "videos/plan_ompl.mp4", "report.md", "report.html"):
+        assert (out / f).stat().st_size > 0, f
+    assert report["grasp"]["success_rate"] == 1.0 and report["videos_skipped"] is None  # the engine keeps passes
+    assert (out / "report.html").read_text().count("data:image/png;base64") >= 5
+    md = (out / "report.md").read_text()
+    if is_shipped("diffusion") and is_shipped("cvae"):  # the shipped generators, in one comparison table
+        for name in ("diffusion", "diffusion_no_guidance", "cvae"):
+            assert report[f"gen_{name}"]["n_grasps"] == QUICK.gen_per_object
+        table = md[md.index("## Grasp sources compared"):].split("\n\n")[1]
+        assert all(f"| {d} |" in table for d in ("grasp", "gen_cvae", "gen_diffusion", "gen_diffusion_no_guidance"))
+    table = md[md.index("## Planners compared"):].split("\n\n")[1]
+    shipped = [p for p in ("diffusion", "diffusion_no_guidance", "bc") if is_shipped("arm_" + p.split("_")[0])]
+    for p in ("l2", "ompl", *shipped):  # the learned planners beside l2 and ompl, in one table
+        assert f"| plan_{p} |" in table
+        assert report[f"plan_{p}"]["n_problems"] == (QUICK.learned_per_scene if p in shipped else
+                                                      QUICK.trajectories_per_scene)

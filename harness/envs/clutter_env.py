@@ -25,6 +25,7 @@ planner sees.
 
 from __future__ import annotations
 
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -50,14 +51,20 @@ def joint_error(q: np.ndarray, q_goal: np.ndarray) -> np.ndarray:
 
 
 def builtin_episodes(n_scenes: int = 3, per_scene: int = 3, seed: int = 0) -> list[Episode]:
-    """A few scenes of the generator with IK-solved problems, for an env built with no data."""
+    """A few scenes of the generator with IK-solved problems, for an env built with no data
+    (solved once per process: the IK takes seconds, and the same seed gives the same episodes)."""
+    return list(_builtin_episodes(n_scenes, per_scene, seed))
+
+
+@lru_cache(maxsize=4)
+def _builtin_episodes(n_scenes: int, per_scene: int, seed: int) -> tuple[Episode, ...]:
     out = []
     for sid in range(n_scenes):
         scene = make_scene(sid, seed)
         problems, _ = make_problems(ArmModel.build(scene), per_scene, np.random.default_rng([seed, sid, 1]))
         cloud = scene.point_cloud()
         out += [Episode(scene, p, cloud) for p in problems]
-    return out
+    return tuple(out)
 
 
 def dataset_episodes(root: str | Path, split: str = "test", problems_per_scene: int | None = None) -> list[Episode]:
