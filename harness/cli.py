@@ -131,8 +131,6 @@ GEN_FLAGS = ("checkpoint", "train", "guidance", "attraction", "self_penetration"
 def _generator_options(args) -> dict:
     """The generator factory's keyword arguments: the flags given, then each --param."""
     options = {f: getattr(args, f) for f in GEN_FLAGS if getattr(args, f) is not None}
-    if options.get("checkpoint") is not None:
-        options["checkpoint"] = str(options["checkpoint"])
     if args.ddim:
         options["ddim_steps"] = args.steps
     return {**options, **_params(args.param)}

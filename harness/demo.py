@@ -47,7 +47,6 @@ class DemoSize:
 
 FULL = DemoSize(("box_04", "union_03", "convex_03"), 10, 8, 4, 2, 5, 1, video_every=1)
 QUICK = DemoSize(("box_04",), 4, 2, 2, 1, 2, 1, max_steps=20, video_every=8, video_size=(160, 120))
-DEMO_OBJECTS = list(FULL.objects)
 
 
 DEMO_GENERATORS = ("diffusion", "diffusion_no_guidance", "cvae")  # registered names (harness.registry)

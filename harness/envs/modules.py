@@ -24,7 +24,8 @@ from harness import registry
 from harness.arm.module_planner import ModulePlanner  # noqa: F401 - this module's API too
 from harness.arm.planners import resolve_planner
 from harness.contract import ARM_OBS_KEYS, load_grasp_file
-from harness.handmodel import hand_description
+from harness.grasp.generators import object_seed
+from harness.sim.hands import get_hand
 from harness.sim.objects import resolve_object
 
 
@@ -121,8 +122,6 @@ class GraspFilePlayer(TensorDictModuleBase):
         return td
 
 
-
-
 class GeneratorModule(TensorDictModuleBase):
     """A grasp generator (``harness.grasp.generators``) as a GraspEnv module.
 
@@ -150,10 +149,10 @@ class GeneratorModule(TensorDictModuleBase):
                 raise ValueError(f"td['cloud'] has shape {tuple(clouds.shape)}: the generators read points with "
                                  "normals, (..., N, 6)")
             clouds = clouds.reshape(len(names), -1, 6)
-        out = np.zeros((len(names), hand_description(self.generator.hand).dim))
+        out = np.zeros((len(names), get_hand(self.generator.hand).dim))
         for name in dict.fromkeys(names):
             rows = [i for i, n in enumerate(names) if n == name]
-            seed = self.seed * 1_000_003 + min(episodes[i] for i in rows)
+            seed = object_seed(self.seed, min(episodes[i] for i in rows))
             if clouds is not None and hasattr(self.generator, "generate_from_cloud"):
                 obj = resolve_object(name) if getattr(self.generator, "penetration", "cloud") == "exact" else None
                 out[rows] = self.generator.generate_from_cloud(clouds[rows[0]], len(rows), seed=seed, obj=obj)

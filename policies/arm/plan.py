@@ -71,8 +71,9 @@ class _Recorder:
         return {"checkpoint_sha256": _sha256(self.checkpoint), "settings": self.settings}
 
     def rebuild_options(self) -> dict:
-        """``checkpoint`` and every setting: ``make`` with these gives an equal planner, whatever
-        ``checkpoints/defaults.json`` says by then (plan-eval's workers are built from them)."""
+        """``checkpoint`` and every setting: the registered factory (``policies.shipped``) given
+        these makes an equal planner, whatever ``checkpoints/defaults.json`` says by then
+        (plan-eval's workers are built from them)."""
         return {"checkpoint": str(Path(self.checkpoint).resolve()), **self.settings}
 
     def reset(self, episode) -> None:
