@@ -37,12 +37,30 @@ def _params(pairs: list[str]) -> dict:
 
 
 def _backend(args):
-    """The --backend flags as a ``harness.parallel.Backend``; Ray missing fails here, in one line."""
+    """The --backend flags as a ``harness.parallel.Backend``; Ray missing fails here, in one line.
+    ``--backend warp`` is no pool: the local one (``_warp`` gives its physics)."""
     from harness.parallel import Backend
 
+    if args.backend == "warp":
+        if args.ray_address is not None or args.ray_task_size is not None:
+            raise InputError("--ray-address and --ray-task-size are for --backend ray")
+        return Backend()
+    if getattr(args, "warp_device", None) is not None or getattr(args, "warp_worlds", None) is not None:
+        raise InputError("--warp-device and --warp-worlds are for --backend warp")
     b = Backend(args.backend, args.ray_address, args.ray_task_size)
     b.check(args.workers)
     return b
+
+
+def _warp(args):
+    """``--backend warp``'s ``harness.warp.sim.WarpConfig``, or None; Warp missing fails in one line."""
+    if args.backend != "warp":
+        return None
+    from harness.warp.sim import WarpConfig
+
+    config = WarpConfig(device=args.warp_device or "cuda", worlds=args.warp_worlds or WarpConfig.worlds)
+    config.check()
+    return config
 
 
 def _protocol(args):
@@ -56,6 +74,7 @@ def _protocol(args):
 
 def cmd_grasp_eval(args) -> int:
     backend = _backend(args)
+    warp = _warp(args)  # before any policy samples: Warp missing or no GPU fails at once
     from pathlib import Path
 
     from harness.grasp.evaluate import evaluate_file
@@ -78,7 +97,7 @@ def cmd_grasp_eval(args) -> int:
                                          source=source)
     summary = evaluate_file(args.grasps, args.out, _protocol(args), hand=args.hand,
                             workers=args.workers, stats=args.stats, progress=not args.quiet,
-                            backend=backend)
+                            backend=backend, warp=warp)
     keys = ("n_grasps", "n_invalid", "n_unstable", "success_rate", "success_rate_pen_ok", "success_rate_within_sigma",
             "share_within_sigma", "diversity_rad", "penetration_mm_mean", "penetration_mm_mean_success",
             "self_penetration_mm_mean", "contact_links_mean", "contact_num_mean", "q1_mean", "tdg_mean", "dfc_mean",
@@ -187,6 +206,7 @@ def cmd_clutter_make(args) -> int:
 
 def cmd_plan_eval(args) -> int:
     backend = _backend(args)
+    warp = _warp(args)
     import dataclasses
     from pathlib import Path
 
@@ -207,7 +227,7 @@ def cmd_plan_eval(args) -> int:
     s = evaluate_planner(args.planner or args.policy, args.scenes, args.split, args.out, config=config,
                          workers=args.workers, problems_per_scene=args.problems_per_scene,
                          progress=not args.quiet, planner_options=options, max_scenes=args.max_scenes,
-                         backend=backend)
+                         backend=backend, warp=warp)
     keys = ("n_problems", "n_invalid", "n_unstable", "success_rate", "reach_rate", "mean_steps", "collision_rate",
             "penetrating_collision_rate", "self_collision_rate", "max_penetration_mm", "max_contact_force_n", "mean_path_length_rad",
             "final_ee_position_error_mm", "planning_time_ms_per_step")
@@ -310,10 +330,16 @@ def build_parser() -> argparse.ArgumentParser:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="cmd", required=True)
 
-    def backend_args(sp):
-        sp.add_argument("--backend", choices=BACKENDS, default="local",
+    def backend_args(sp, warp: bool = False):
+        sp.add_argument("--backend", choices=BACKENDS + (("warp",) if warp else ()), default="local",
                         help="local: a process pool here (default); ray: worker processes on a Ray cluster, the same rows "
-                             '(pip install -e ".[ray]")')
+                             '(pip install -e ".[ray]")' + ("; warp: MuJoCo Warp, many worlds at once on a GPU, float32 "
+                                                           '(pip install -e ".[warp]"; docs/warp.md)' if warp else ""))
+        if warp:
+            sp.add_argument("--warp-device", default=None,
+                            help="with --backend warp: cuda (default), cuda:N, or cpu (slow: for checks)")
+            sp.add_argument("--warp-worlds", type=int, default=None,
+                            help="with --backend warp: at most this many worlds per batch (default 4096)")
         sp.add_argument("--ray-address", default=None,
                         help="with --backend ray: the cluster to join (auto: the one `ray start` began here; "
                              "default: RAY_ADDRESS if set, else a new local instance with --workers CPUs)")
@@ -346,7 +372,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="joint mean/std JSON from grasp-synth for the sigma levels; default: the shipped "
                         "training stats of the hand; 'none' turns the sigma levels off")
     protocol_args(e)
-    backend_args(e)
+    backend_args(e, warp=True)
     e.set_defaults(fn=cmd_grasp_eval)
 
     s = sub.add_parser("grasp-synth", help="data engine: sample grasps that pass the push test",
@@ -471,7 +497,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "fixed_frames=15, planning_scale=0.2, ddim_steps=10); repeatable")
     pe.add_argument("--workers", type=int, default=1, help="parallel worker processes")
     pe.add_argument("--quiet", action="store_true", help="no progress bar")
-    backend_args(pe)
+    backend_args(pe, warp=True)
     pe.set_defaults(fn=cmd_plan_eval)
 
     r = sub.add_parser("render", help="off-screen video of push tests or plan executions (MP4 or GIF)",

@@ -6,9 +6,9 @@ for) through ``importlib.metadata``, transitively, and pins each package found a
 version installed now. Use the file with every install:
 
     pip install torch==2.13.0
-    pip install -c constraints.txt -e ".[test,ray,docs]"
+    pip install -c constraints.txt -e ".[test,ray,docs,warp]"
 
-    python scripts/write_constraints.py --extras test,ray,docs --out constraints.txt
+    python scripts/write_constraints.py --extras test,ray,docs,warp --out constraints.txt
 """
 
 from __future__ import annotations

@@ -49,6 +49,14 @@ def test_harness_never_imports_policies():
     assert not bad, bad
 
 
+def test_only_the_warp_backend_imports_warp():
+    """The CPU path never imports Warp: ``harness.warp.sim.load`` is the one place that does."""
+    bad = [(str(f.relative_to(ROOT)), line, name) for pkg in PACKAGES for f in _files(pkg)
+           for name, line in _imports(f) if name.split(".")[0] in ("warp", "mujoco_warp")
+           and f != ROOT / "harness" / "warp" / "sim.py"]
+    assert not bad, bad
+
+
 def test_policies_and_the_example_plugin_use_only_the_public_api():
     bad = [(str(f.relative_to(ROOT)), line, name) for pkg in ("policies", "examples") for f in _files(pkg)
            for name, line in _imports(f)

@@ -115,8 +115,13 @@ def first_contact_pair(model: mujoco.MjModel, data: mujoco.MjData, arm_geom: np.
     if not hit.any():
         return None
     i = int(np.flatnonzero(hit)[np.argmin(dist[hit])])
+    return pair_name(model, arm_geom, int(g1[i]), int(g2[i]))
+
+
+def pair_name(model: mujoco.MjModel, arm_geom: np.ndarray, g1: int, g2: int) -> str:
+    """A contact pair named by body (an arm geom) or geom (the world's), e.g. ``"panda0_link5 vs obstacle3"``."""
 
     def name(g: int) -> str:
         return model.body(model.geom_bodyid[g]).name if arm_geom[g] else (model.geom(g).name or f"geom{g}")
 
-    return f"{name(g1[i])} vs {name(g2[i])}"
+    return f"{name(g1)} vs {name(g2)}"

@@ -26,6 +26,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from tqdm import tqdm
 
@@ -43,6 +44,9 @@ from harness.arm.planners import resolve_planner
 from harness.arm.scene import ArmModel
 from harness.parallel import LOCAL, Backend
 from harness.results import ResultStore, mean_or_none, write_json
+
+if TYPE_CHECKING:
+    from harness.warp.sim import WarpConfig
 
 _WORKER: dict = {}
 
@@ -91,6 +95,36 @@ def _scene_task(args) -> list[dict]:
     return _scene_rows(args)
 
 
+def _warp_scene_rows(args) -> list[dict]:
+    """The chosen problems of one scene as the worlds of MuJoCo Warp batches (``harness.warp``)."""
+    from harness.warp.execute import BatchExecutor
+    from harness.warp.sim import WarpConfig, put_model
+
+    root, sid, ks, spec, cfg, warp = args
+    warp = WarpConfig(**warp)
+    if _WORKER.get("planner_spec") != spec:
+        _WORKER.update(planner_spec=spec, planner=resolve_planner(spec[0], json.loads(spec[1])))
+    episodes = load_episodes(root, sid)
+    arm = ArmModel.build(episodes[0].scene)
+    wmodel = put_model(arm.model, warp)
+    rows = []
+    for j in range(0, len(ks), warp.worlds):
+        chunk = ks[j:j + warp.worlds]
+        ex = BatchExecutor(arm, len(chunk), ExecConfig(**cfg), warp, wmodel=wmodel)
+        for k, row in zip(chunk, ex.run([episodes[k] for k in chunk], _WORKER["planner"])):
+            row.update(index=f"{sid:04d}/{k:03d}", scene_id=sid, problem=k, family=episodes[k].problem.family)
+            rows.append(row)
+    return rows
+
+
+def _warp_scene_task(args) -> list[dict]:
+    """``_warp_scene_rows`` in a fresh process with OMPL seeded from the scene, as ``_scene_task``."""
+    from harness.arm.expert import seed_process
+
+    seed_process(SCENE_SEED_BASE + args[1])
+    return _warp_scene_rows(args)
+
+
 def _rates(rs: list[dict], config: ExecConfig) -> dict:
     n = len(rs)
     reached = [r for r in rs if r["status"] == "reached"]
@@ -132,10 +166,12 @@ def summarize(rows: list[dict], config: ExecConfig) -> dict:
 def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Path,
                      config: ExecConfig = ExecConfig(), workers: int = 1, problems_per_scene: int | None = None,
                      progress: bool = True, planner_options: dict | None = None, max_scenes: int | None = None,
-                     backend: Backend = LOCAL) -> dict:
+                     backend: Backend = LOCAL, warp: "WarpConfig | None" = None) -> dict:
     """``planner_options``: ``checkpoint`` and keyword arguments of a learned planner;
     ``max_scenes``: the split's first N scenes only (a tuning slice); ``backend``: where the
-    episodes run (``harness.parallel``); the rows are the same on either."""
+    episodes run (``harness.parallel``); the rows are the same on either. ``warp``: run each
+    scene's problems as the worlds of MuJoCo Warp batches instead (``harness.warp``), the
+    planners acting world by world; the rows have the same fields, from float32 physics."""
     from harness.parallel import worker_pool
 
     if max_scenes is not None and max_scenes < 1:
@@ -163,12 +199,35 @@ def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Pa
             **({"planner_identity": identity} if identity is not None else {}), "scenes": str(root), "dataset": ds["meta"], "split": split,
             "problems_per_scene": problems_per_scene, **({"max_scenes": max_scenes} if max_scenes else {}),
             "config": config.to_dict()}
+    if warp is not None:
+        warp.check()
+        meta["physics"] = warp.to_dict()  # a CPU run's folder has none: it resumes as before
     store = ResultStore(out, "plans.jsonl", meta)
     with store:  # released after the last output, or on any error
         todo = [t for t in tasks if f"{t[1]:04d}/{t[2]:03d}" not in store]
         with tqdm(total=len(tasks), initial=len(tasks) - len(todo), desc=f"plan-eval {planner}", unit="episode",
                   disable=not progress, file=sys.stderr) as bar:
-            if per_scene_seed and todo:
+            if warp is not None and todo:
+                # One scene at a time, its problems as worlds; a scene of a per-scene-seeded
+                # planner is replanned whole in a fresh process, as on the CPU.
+                from dataclasses import asdict
+
+                groups: dict[int, list[int]] = {}
+                for t in (tasks if per_scene_seed else todo):
+                    if not per_scene_seed or t[1] in {u[1] for u in todo}:
+                        groups.setdefault(t[1], []).append(t[2])
+                for sid, ks in groups.items():
+                    job = (str(root), sid, ks, spec, config.to_dict(), asdict(warp))
+                    if per_scene_seed:
+                        with worker_pool(1, maxtasksperchild=1, preload=["harness.arm.evaluate"]) as pool:
+                            rows_of_scene = next(pool.imap_unordered(_warp_scene_task, [job]))
+                    else:
+                        rows_of_scene = _warp_scene_rows(job)
+                    new = [r for r in rows_of_scene if r["index"] not in store]
+                    for r in new:
+                        store.append(r)
+                    bar.update(len(new))
+            elif per_scene_seed and todo:
                 # A scene is replanned whole, from its seed, so a resumed run's rows equal an
                 # uninterrupted run's; rows already stored are kept.
                 unfinished = {t[1] for t in todo}
@@ -202,7 +261,8 @@ def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Pa
             if r["status"] == "invalid":
                 print(f"episode {r['index']}: {r['error']}", file=sys.stderr)
         summary = summarize(rows, config)
-        summary.update(config=config.to_dict(), planner=planner, split=split, scenes=str(root))
+        summary.update(config=config.to_dict(), planner=planner, split=split, scenes=str(root),
+                       physics=meta.get("physics", {"name": "mujoco"}))
         if options:
             summary["planner_options"] = options
         write_json(Path(out) / "summary.json", summary)

@@ -17,6 +17,7 @@ import os
 import sys
 from contextlib import ExitStack
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from tqdm import tqdm
@@ -31,6 +32,9 @@ from harness.sim.hands import HandSpec, get_hand
 from harness.sim.meshes import decompose, is_mesh_ref, mesh_sha256
 from harness.sim.objects import resolve_object
 from harness.sim.scene import scene_for
+
+if TYPE_CHECKING:
+    from harness.warp.sim import WarpConfig
 
 
 def evaluate_grasp(hand: HandSpec, obj_ref: str, scale: float, q: np.ndarray, protocol: PushProtocol) -> dict:
@@ -60,6 +64,32 @@ def _task(args) -> dict:
     row = evaluate_grasp(hand, obj_ref, scale, np.asarray(q), PushProtocol.from_dict(proto))
     row["index"] = index
     return row
+
+
+def _warp_rows(todo: list[tuple], hand: HandSpec, protocol: PushProtocol, warp: "WarpConfig"):
+    """The rows of ``todo`` (sorted by object), each object's as batches of ``warp.worlds`` worlds."""
+    from itertools import groupby
+
+    from harness.grasp.physics import protocol_model
+    from harness.warp.push_test import push_test_batch
+    from harness.warp.sim import put_model
+
+    for (obj_ref, scale), group in groupby(todo, key=lambda t: (t[2], t[3])):
+        group = list(group)
+        try:
+            scene, _ = scene_for(hand, obj_ref, scale)
+        except Exception as e:  # noqa: BLE001 - as _task: convex parts MuJoCo refuses to compile
+            for t in group:
+                yield {"index": t[0], "status": "invalid", "penetration_mm": None, "displacement_mm": {},
+                       "error": f"object {obj_ref!r} cannot be simulated: {type(e).__name__}: {e}"}
+            continue
+        wmodel = put_model(protocol_model(scene, protocol)[0], warp)
+        for k in range(0, len(group), warp.worlds):
+            batch = group[k:k + warp.worlds]
+            rows = push_test_batch(scene, [np.asarray(t[4]) for t in batch], protocol, warp, wmodel=wmodel)
+            for t, row in zip(batch, rows):
+                row["index"] = t[0]
+                yield row
 
 
 DEFAULT_STATS = Path(__file__).resolve().parent.parent / "data"
@@ -99,9 +129,12 @@ def evaluate_file(
     stats: str | Path | None = "default",
     progress: bool = True,
     backend: Backend = LOCAL,
+    warp: "WarpConfig | None" = None,
 ) -> dict:
     """Evaluate every row of a grasp file into ``out``; return the summary. ``backend``: where
-    the push tests run (``harness.parallel``); the rows are the same on either."""
+    the push tests run (``harness.parallel``); the rows are the same on either. ``warp``: run
+    each object's grasps as the worlds of MuJoCo Warp batches instead (``harness.warp``); the
+    rows have the same fields, from float32 physics."""
     grasps = Path(grasps)
     gf: GraspFile = load_grasp_file(grasps)
     if hand and gf.hand and hand != gf.hand:
@@ -116,6 +149,9 @@ def evaluate_file(
             "stats": Path(st["path"]).name if st else None, "mesh_sha256": meshes,
             "stats_sha256": hashlib.sha256(np.concatenate([st["mean"], st["std"]]).tobytes()).hexdigest()
             if st else None}
+    if warp is not None:
+        warp.check()  # Warp installed, the device there: one line before any work
+        meta["physics"] = warp.to_dict()  # a CPU run's folder has none: it resumes as before
     store = ResultStore(out, "grasps.jsonl", meta)
     with store:  # released after the last output, or on any error
         proto = protocol.to_dict()
@@ -183,12 +219,12 @@ def evaluate_file(
             todo.sort(key=lambda t: (t[2], t[3], t[0]))  # object locality: one compile per object per worker
             with tqdm(total=len(gf.qpos), initial=len(gf.qpos) - len(todo), desc="grasp-eval",
                       disable=not progress, unit="grasp", file=sys.stderr) as bar:
-                for row in run(_task, todo):
+                for row in (run(_task, todo) if warp is None else _warp_rows(todo, spec, protocol, warp)):
                     record(row)
                     bar.update(1)
         rows = store.finalize()
         summary = summarize(rows, has_stats=st is not None, max_penetration_mm=protocol.max_penetration_mm)
         summary.update(protocol=protocol.to_dict(), hand=hand_name, input=str(grasps),
-                       stats=st["path"] if st else None)
+                       stats=st["path"] if st else None, physics=meta.get("physics", {"name": "mujoco"}))
         write_json(Path(out) / "summary.json", summary)
         return summary

@@ -25,7 +25,7 @@ from harness.errors import HarnessError
 from harness.grasp.analysis import analysis_metrics
 from harness.grasp.physics import protocol_model
 from harness.grasp.protocol import PushProtocol
-from harness.grasp.squeeze import closing, start_targets
+from harness.grasp.squeeze import Closing, closing, start_targets
 from harness.sim.scene import GraspScene
 from harness.sim.stability import bad_state_warning
 
@@ -134,6 +134,41 @@ def _hand_object_depth_mm(scene: GraspScene, data: mujoco.MjData) -> float:
     return float(max(0.0, -dist[obj].min(initial=0.0)) * 1000)
 
 
+def start_test(scene: GraspScene, model: mujoco.MjModel, data: mujoco.MjData, grasp: np.ndarray,
+               protocol: PushProtocol) -> tuple[dict, Closing]:
+    """The row's static fields at the grasp pose and the protocol's closing; ``data`` is left at
+    the closing's start. A row that already has a ``status`` failed the pre-grasp check."""
+    p, m, d = protocol, model, data
+    scene.set_grasp(d, grasp, model=m)
+    row: dict = {"penetration_mm": round(scene.penetration_mm(d), 4),
+                 "self_penetration_mm": round(scene.self_penetration_mm(d), 4),
+                 "contact_links": scene.contact_links(d),
+                 "coupling_rad": round(scene.coupling_rad(np.asarray(grasp[9:], float)), 4),
+                 **analysis_metrics(scene, grasp)}
+    plan = closing(scene, d, grasp, p)
+    scene.set_grasp(d, grasp, joints=plan.start, targets=start_targets(plan, p), model=m)
+    if p.pregrasp_max_penetration_mm is not None:
+        depth = _hand_object_depth_mm(scene, d)
+        if depth > p.pregrasp_max_penetration_mm:
+            row.update(status="fail", displacement_mm={}, rotation_deg={}, settle_mm=None,
+                       error=f"pre-grasp penetration {depth:.1f} mm > {p.pregrasp_max_penetration_mm} mm")
+    return row, plan
+
+
+def verdict(protocol: PushProtocol, disp_mm: dict, rot_deg: dict, settle_mm: float, settle_deg: float) -> str:
+    """success or fail, from every push's displacement and rotation and the hold's drift."""
+    p = protocol
+    limit_mm = p.max_displacement_m * 1000
+    ok = all(v < limit_mm for v in disp_mm.values())
+    if p.check_settle:
+        ok = ok and settle_mm < limit_mm
+    if p.max_rotation_deg is not None:
+        ok = ok and all(v < p.max_rotation_deg for v in rot_deg.values())
+        if p.check_settle:
+            ok = ok and settle_deg < p.max_rotation_deg
+    return "success" if ok else "fail"
+
+
 def push_test(scene: GraspScene, grasp: np.ndarray, protocol: PushProtocol, observer: Observer | None = None) -> dict:
     """Run the protocol on one (validated) grasp vector. Returns the row's measured fields.
 
@@ -143,28 +178,15 @@ def push_test(scene: GraspScene, grasp: np.ndarray, protocol: PushProtocol, obse
     """
     p = protocol
     m, d = protocol_model(scene, p)
-    scene.set_grasp(d, grasp, model=m)
-    row: dict = {"penetration_mm": round(scene.penetration_mm(d), 4),
-                 "self_penetration_mm": round(scene.self_penetration_mm(d), 4),
-                 "contact_links": scene.contact_links(d),
-                 "coupling_rad": round(scene.coupling_rad(np.asarray(grasp[9:], float)), 4),
-                 **analysis_metrics(scene, grasp)}
-    plan = closing(scene, d, grasp, p)
-    ramp = p.hand_max_speed is not None
-    scene.set_grasp(d, grasp, joints=plan.start, targets=start_targets(plan, p), model=m)
+    row, plan = start_test(scene, m, d, grasp, p)
+    if "status" in row:
+        return row
     disp: dict = {}
     rot: dict = {}
-    if p.pregrasp_max_penetration_mm is not None:
-        depth = _hand_object_depth_mm(scene, d)
-        if depth > p.pregrasp_max_penetration_mm:
-            row.update(status="fail", displacement_mm=disp, rotation_deg=rot, settle_mm=None,
-                       error=f"pre-grasp penetration {depth:.1f} mm > {p.pregrasp_max_penetration_mm} mm")
-            return row
     run = _Run(scene, m, d, p, observer)
-    if ramp:
+    if p.hand_max_speed is not None:
         run.targets = np.asarray(plan.start, float)
     initial = run.pose()
-    limit_mm = p.max_displacement_m * 1000
     try:
         settle_d = settle_r = 0.0
         for targets, n in plan.targets:
@@ -191,12 +213,6 @@ def push_test(scene: GraspScene, grasp: np.ndarray, protocol: PushProtocol, obse
         row.update(status="unstable", displacement_mm=disp, rotation_deg=rot, error=str(e))
         row.setdefault("settle_mm", None)
         return row
-    ok = all(v < limit_mm for v in disp.values())
-    if p.check_settle:
-        ok = ok and settle_d * 1000 < limit_mm
-    if p.max_rotation_deg is not None:
-        ok = ok and all(v < p.max_rotation_deg for v in rot.values())
-        if p.check_settle:
-            ok = ok and settle_r < p.max_rotation_deg
-    row.update(status="success" if ok else "fail", displacement_mm=disp, rotation_deg=rot, error=None)
+    row.update(status=verdict(p, disp, rot, settle_d * 1000, settle_r), displacement_mm=disp, rotation_deg=rot,
+               error=None)
     return row

@@ -1,0 +1,219 @@
+"""Closed-loop execution (``harness.arm.execute``) of many problems of one scene at once.
+
+    one BatchSim of the scene's model (with its contact sensors); world w runs episode w
+    start: each world at its problem's start, the servos holding it; status per world
+    each planning step: every running world's planner acts on that world's observation
+        -> its target (checked as on the CPU) -> ``physics_steps`` steps of every world,
+        the arm's contacts reduced on the device after each (``harness.warp.contacts``)
+        -> the measured joints, path length, history and status of each running world
+    a world whose episode ended: its state once more after a forward, its numbers frozen
+
+A world that ended holds its last target while the others run; nothing it does then counts.
+The rows have the CPU evaluator's fields and rules (``Executor.result``); what differs is the
+arithmetic: Warp steps in float32 (docs/warp.md).
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+
+import numpy as np
+
+from harness.arm.contacts import pair_name
+from harness.arm.execute import Episode, ExecConfig, InvalidAction, check_action
+from harness.arm.scene import ArmModel
+from harness.warp.contacts import ContactReducer
+from harness.warp.sim import BatchSim, WarpConfig
+
+
+def _finite(x: float, digits: int = 4) -> float | None:
+    return round(float(x), digits) if np.isfinite(x) else None
+
+
+class BatchExecutor:
+    """Runs up to ``n`` episodes of one scene's ``ArmModel`` as the worlds of one batch."""
+
+    def __init__(self, arm: ArmModel, n: int, config: ExecConfig = ExecConfig(), warp: WarpConfig = WarpConfig(),
+                 wmodel=None):
+        self.arm, self.config, self.n = arm, config, n
+        self.sim = BatchSim(arm.model, n, warp, wmodel=wmodel)
+        self.contacts = ContactReducer(self.sim, arm.is_arm_geom, arm.is_world_geom)
+        self.final = ContactReducer(self.sim, arm.is_arm_geom, arm.is_world_geom)
+        self._lo, self._hi = arm.limits[:, 0] - config.limit_tol, arm.limits[:, 1] + config.limit_tol
+
+    # -- the episodes, all worlds at once (the TorchRL env drives these directly) --
+
+    def start(self, episodes: list[Episode]) -> None:
+        if len(episodes) != self.n:
+            raise ValueError(f"a batch of {self.n} worlds runs {self.n} episodes, not {len(episodes)}")
+        c, arm, m = self.config, self.arm, self.arm.model
+        self.episodes = list(episodes)
+        q0 = np.stack([e.problem.q_start for e in episodes]).astype(float)
+        qpos = np.tile(m.qpos0, (self.n, 1))
+        qpos[:, arm.arm_qpos], qpos[:, arm.finger_qpos] = q0, c.fingers
+        ctrl = np.zeros((self.n, m.nu))
+        ctrl[:, arm.arm_act], ctrl[:, arm.finger_act] = q0, c.fingers
+        self.ctrl = ctrl
+        self.sim.set(qpos=qpos, qvel=np.zeros((self.n, m.nv)), act=np.zeros((self.n, m.na)),
+                     qacc_warmstart=np.zeros((self.n, m.nv)), ctrl=ctrl, time=np.zeros(self.n))
+        self.contacts.clear()
+        (qpos,) = self.sim.get("qpos")
+        self.q = qpos[:, arm.arm_qpos].copy()
+        self.history = np.repeat(self.q[:, None], c.history, axis=1)
+        n = self.n
+        self.path_len, self.think = np.zeros(n), np.zeros(n)
+        self.steps = np.zeros(n, int)
+        self.status = ["running"] * n
+        self.error: list[str | None] = [None] * n
+        self.first_contact: list[str | None] = [None] * n
+        self.first_contact_step: list[int | None] = [None] * n
+        self.totals = {"depth_m": np.zeros(n), "force_n": np.zeros(n), "steps": np.zeros(n, int),
+                       "self_contact": np.zeros(n, bool)}
+        self.ee = np.full((n, 3), np.nan)
+        for w in range(n):
+            self._settle(w)
+        self._end(~self.running(), final=False)
+
+    def running(self) -> np.ndarray:
+        return np.array([s == "running" for s in self.status])
+
+    def _settle(self, w: int) -> None:
+        e = self.q[w] - self.episodes[w].problem.q_goal
+        if np.sqrt(e @ e) < self.config.success_tol:
+            self.status[w] = "reached"
+        elif self.steps[w] >= self.config.max_steps:
+            self.status[w] = "timeout"
+
+    def observation(self, w: int) -> dict[str, np.ndarray]:
+        ep = self.episodes[w]
+        return {"cloud": ep.cloud, "q": self.q[w].copy(), "q_goal": ep.problem.q_goal,
+                "goal_pose": ep.problem.goal_pose, "history": self.history[w].copy(),
+                "step": np.asarray(self.steps[w])}
+
+    def checked(self, target) -> np.ndarray:
+        a = np.asarray(target, dtype=float)
+        if a.shape == (7,) and ((a >= self._lo) & (a <= self._hi)).all():
+            return a
+        return check_action(a, self.arm.limits, self.config.limit_tol)
+
+    def invalidate(self, w: int, error: str) -> None:
+        self.status[w], self.error[w] = "invalid", error
+        self._end(np.arange(self.n) == w, final=False)
+
+    def advance(self, targets: np.ndarray) -> dict[str, np.ndarray]:
+        """Execute the validated (n, 7) ``targets`` of the running worlds (the rows of the
+        others are ignored); return each world's contacts during this planning step."""
+        arm, c = self.arm, self.config
+        live = self.running()
+        if not live.any():
+            raise RuntimeError("advance() with every episode ended")
+        for w in np.flatnonzero(live):
+            self.ctrl[w, arm.arm_act] = targets[w]
+        before = self.contacts.read()
+        self.sim.set(forward=False, ctrl=self.ctrl)
+        self.sim.step(c.physics_steps, after=self.contacts)
+        now = self.contacts.read()
+        step = {k: now[k] - before[k] if k == "steps" else now[k] for k in ("depth_m", "force_n", "steps")}
+        step["self_contact"] = now["self_contact"]
+        for k in ("depth_m", "force_n", "steps", "self_contact"):
+            self.totals[k] = np.where(live, now[k], self.totals[k])
+        for w in np.flatnonzero(live & (now["first"][:, 0] >= 0) & (before["first"][:, 0] < 0)):
+            self.first_contact[w] = pair_name(arm.model, arm.is_arm_geom, *map(int, now["first"][w]))
+            self.first_contact_step[w] = int(self.steps[w])
+        self.steps[live] += 1
+        (qpos,) = self.sim.get("qpos")
+        q_new = qpos[:, arm.arm_qpos]
+        bad = self.sim.bad_qacc()
+        ended = np.zeros(self.n, bool)
+        for w in np.flatnonzero(live):
+            if not np.isfinite(q_new[w]).all() or bad[w]:
+                self.status[w], self.error[w] = "unstable", "MuJoCo Warp reported a bad state during tracking"
+                ended[w] = True
+                continue
+            dq = q_new[w] - self.q[w]
+            self.path_len[w] += float(np.sqrt(dq @ dq))
+            self.q[w] = q_new[w]
+            self.history[w, :-1] = self.history[w, 1:]
+            self.history[w, -1] = q_new[w]
+            self._settle(w)
+            ended[w] = self.status[w] != "running"
+        unstable = ended & np.array([s == "unstable" for s in self.status])
+        self._end(unstable, final=False)  # first: the end effector where the last step left it
+        self._end(ended & ~unstable, final=True)
+        step["collision"] = live & (step["steps"] > 0)
+        return step
+
+    def _end(self, worlds: np.ndarray, final: bool) -> None:
+        """``worlds`` ended: read their end effector; ``final`` (an episode that reached its goal or
+        ran out of steps): first a forward, and the contacts of that end state count once more."""
+        if not worlds.any():
+            return
+        arm = self.arm
+        if final:
+            self.final.clear()
+            self.sim.forward()
+            self.final(self.sim)
+            last = self.final.read()
+        (site,) = self.sim.get("site_xpos")
+        for w in np.flatnonzero(worlds):
+            self.ee[w] = site[w, arm.ee_site]
+            if final and last["steps"][w]:
+                if self.first_contact[w] is None:
+                    self.first_contact[w] = pair_name(arm.model, arm.is_arm_geom, *map(int, last["first"][w]))
+                    self.first_contact_step[w] = int(self.steps[w])
+                t = self.totals
+                t["depth_m"][w] = max(t["depth_m"][w], last["depth_m"][w])
+                t["force_n"][w] = max(t["force_n"][w], last["force_n"][w])
+                t["steps"][w] += 1
+                t["self_contact"][w] |= last["self_contact"][w]
+
+    def result(self, w: int) -> dict:
+        c, p = self.config, self.episodes[w].problem
+        status = "timeout" if self.status[w] == "running" else self.status[w]
+        t = self.totals
+        return {
+            "status": status,
+            "steps": int(self.steps[w]) if status == "reached" else c.max_steps,
+            "steps_run": int(self.steps[w]),
+            "collision": bool(t["steps"][w] > 0),
+            "self_collision": bool(t["self_contact"][w]),
+            "contact_steps": int(t["steps"][w]),
+            "max_penetration_mm": _finite(t["depth_m"][w] * 1000),
+            "max_contact_force_n": _finite(t["force_n"][w], 3),
+            "first_contact": self.first_contact[w],
+            "first_contact_step": self.first_contact_step[w],
+            "path_length_rad": round(float(self.path_len[w]), 6),
+            "final_joint_error_rad": round(float(np.linalg.norm(self.q[w] - p.q_goal)), 6),
+            "final_ee_position_error_mm": _finite(float(np.linalg.norm(self.ee[w] - p.goal_pose[:3])) * 1000),
+            "planning_time_ms_per_step": round(float(self.think[w]) * 1000 / max(int(self.steps[w]), 1), 4),
+            "error": self.error[w],
+        }
+
+    def run(self, episodes: list[Episode], planner) -> list[dict]:
+        """Every episode with its own copy of ``planner`` (reset/act), acting world by world."""
+        self.start(episodes)
+        planners = []
+        for w, ep in enumerate(episodes):
+            planners.append(copy.deepcopy(planner))
+            if self.status[w] != "running":
+                continue
+            try:
+                planners[w].reset(ep)
+            except Exception as e:  # noqa: BLE001 - a planner's own failure is this episode's result
+                self.invalidate(w, f"planner.reset raised {type(e).__name__}: {e}")
+        while self.running().any():
+            targets = np.zeros((self.n, 7))
+            for w in np.flatnonzero(self.running()):
+                t = time.perf_counter()
+                try:
+                    targets[w] = self.checked(planners[w].act(self.observation(w)))
+                except InvalidAction as e:
+                    self.invalidate(w, str(e))
+                except Exception as e:  # noqa: BLE001
+                    self.invalidate(w, f"planner.act raised {type(e).__name__}: {e}")
+                finally:
+                    self.think[w] += time.perf_counter() - t
+            if self.running().any():
+                self.advance(targets)
+        return [self.result(w) for w in range(self.n)]
