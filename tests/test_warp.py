@@ -9,6 +9,7 @@ import subprocess
 import sys
 
 import numpy as np
+import torch
 import pytest
 
 from harness.contract import load_grasp_file
@@ -128,3 +129,59 @@ def test_the_cli_refuses_warp_flags_without_the_warp_backend(mixed, tmp_path):
                         "--warp-worlds", "8"], capture_output=True, text=True)
     assert r.returncode == 2 and r.stderr.strip().splitlines()[-1].endswith("--warp-device and --warp-worlds are for "
                                                                           "--backend warp")
+
+
+def _plan_rows(folder) -> list[dict]:
+    return sorted((json.loads(x) for x in (folder / "plans.jsonl").read_text().splitlines()), key=lambda r: r["index"])
+
+
+def test_a_clutter_episode_on_warp_collides_as_on_the_cpu(clutter_small, tmp_path):
+    """The blind ``goal`` planner drives a finger into the table: the same contact, found on the device."""
+    from harness.arm.evaluate import evaluate_planner
+
+    kw = dict(problems_per_scene=2, progress=False)
+    cpu = evaluate_planner("goal", clutter_small, "test", tmp_path / "cpu", **kw)
+    warp = evaluate_planner("goal", clutter_small, "test", tmp_path / "warp", warp=CPU, **kw)
+    a, b = _plan_rows(tmp_path / "cpu"), _plan_rows(tmp_path / "warp")
+    assert [r["status"] for r in a] == [r["status"] for r in b]
+    assert [r["collision"] for r in a] == [r["collision"] for r in b] and any(r["collision"] for r in a)
+    for x, y in zip(a, b):
+        assert set(x) == set(y) and x["first_contact"] == y["first_contact"]
+        assert x["first_contact_step"] == y["first_contact_step"] and x["steps"] == y["steps"]
+        assert abs(x["contact_steps"] - y["contact_steps"]) <= 0.02 * x["contact_steps"] + 1
+        assert abs(x["max_penetration_mm"] - y["max_penetration_mm"]) < 0.05
+        assert abs(x["max_contact_force_n"] - y["max_contact_force_n"]) < 0.01 * x["max_contact_force_n"] + 0.1
+        assert abs(x["path_length_rad"] - y["path_length_rad"]) < 1e-2
+    assert cpu["collision_rate"] == warp["collision_rate"] and warp["physics"]["name"] == "warp"
+
+
+def test_the_clutter_env_on_warp_steps_its_worlds_as_the_cpu_env_steps_its_executors(clutter_small):
+    from torchrl.envs.utils import check_env_specs
+
+    from harness.envs import FrankaClutterEnv, PlannerModule
+
+    kw = dict(scenes=clutter_small, split="test", batch_size=(2,))
+    check_env_specs(FrankaClutterEnv(backend="warp", **kw), seed=0)
+    tds = [FrankaClutterEnv(backend=b, **kw).rollout(30, PlannerModule("goal", scenes=clutter_small),
+                                                     break_when_any_done=False) for b in ("mujoco", "warp")]
+    assert tds[0]["next", "q"].shape == tds[1]["next", "q"].shape == (2, 30, 7)
+    assert (tds[0]["next", "q"] - tds[1]["next", "q"]).abs().max() < 1e-3
+    assert torch.equal(tds[0]["next", "collision"], tds[1]["next", "collision"]) and tds[0]["next", "collision"].any()
+    assert torch.equal(tds[0]["next", "done"], tds[1]["next", "done"])
+
+
+def test_the_grasp_env_on_warp_gives_the_cpu_envs_verdicts(mixed):
+    from torchrl.envs.utils import check_env_specs
+
+    from harness.envs import GraspEnv, GraspFilePlayer
+
+    check_env_specs(GraspEnv(objects=["box_00"], batch_size=(3,), backend="warp"), seed=0)
+
+    gf = load_grasp_file(mixed)
+    p = get_protocol("strict", **SHORT)
+    tds = []
+    for backend in ("mujoco", "warp"):
+        env = GraspEnv(objects=gf.objects, protocol=p, batch_size=(len(gf.objects),), backend=backend)
+        tds.append(env.rollout(1, GraspFilePlayer(mixed, env_objects=env.objects)))
+    assert torch.equal(tds[0]["next", "status"], tds[1]["next", "status"])
+    assert torch.equal(tds[0]["next", "reward"], tds[1]["next", "reward"])

@@ -144,6 +144,10 @@ class Executor:
             if self.first_contact is None:
                 self.first_contact = first_contact_pair(m, d, self._is_arm, self._is_world)
 
+    def invalidate(self, error: str) -> None:
+        """End the episode as ``invalid``: an action that cannot be executed."""
+        self.status, self.error = "invalid", error
+
     def q(self) -> np.ndarray:
         return self.data.qpos[self.arm.arm_qpos].copy()
 

@@ -21,6 +21,11 @@ Keys (batch dims B first):
                  (B, 1): the deepest penetration
 Joint-valued keys are float64, so a module sees exactly what the direct evaluator's
 planner sees.
+
+``backend="warp"`` runs sub-environment i as world i of a MuJoCo Warp batch of its episode's
+scene (``harness.warp.execute``), on the env's ``device`` (``cuda``, or ``cpu`` for checks): one
+batch per scene that sub-environments are in, each stepping all its running worlds at once. The
+specs are the same; ``from_pixels`` needs the CPU backend.
 """
 
 from __future__ import annotations
@@ -38,7 +43,7 @@ from harness.arm.dataset import load_episodes, scene_ids
 from harness.arm.execute import Episode, ExecConfig, Executor, InvalidAction, check_action
 from harness.arm.problems import make_problems
 from harness.arm.scene import N_CLOUD, ArmModel, make_scene
-from harness.envs.grasp_env import done_spec
+from harness.envs.grasp_env import done_spec, warp_config
 from harness.envs.pixels import RendererCache
 from harness.sim.franka import arm_joint_limits
 
@@ -75,9 +80,13 @@ class FrankaClutterEnv(EnvBase):
     def __init__(self, scenes: str | Path | None = None, split: str = "test", problems_per_scene: int | None = None,
                  config: ExecConfig = ExecConfig(), batch_size=(), from_pixels: bool = False,
                  pixels_shape: tuple[int, int] = (240, 320), camera: str = "corner", seed: int | None = 0,
-                 device="cpu"):
+                 device="cpu", backend: str = "mujoco"):
         super().__init__(batch_size=torch.Size(batch_size), device=device)
         self.config = config
+        self.warp = warp_config(backend, self.device)
+        if self.warp is not None and from_pixels:
+            raise ValueError("FrankaClutterEnv: from_pixels needs backend='mujoco' (the Warp worlds are not rendered)")
+        self._batches: dict[int, object] = {}  # scene id -> its Warp batch, one world per sub-environment
         self.episodes = (dataset_episodes(scenes, split, problems_per_scene) if scenes is not None
                          else builtin_episodes(seed=0))
         if not self.episodes:
@@ -107,7 +116,7 @@ class FrankaClutterEnv(EnvBase):
         self.reward_spec = Unbounded(shape=(*B, 1), dtype=F64)
         self.done_spec = done_spec(B)
         n = int(np.prod(B)) if len(B) else 1
-        self._execs: list[Executor | None] = [None] * n
+        self._execs: list = [None] * n  # an Executor, or on Warp a _World of its scene's batch
         self._eps: list[Episode | None] = [None] * n
         self._last_pen = np.zeros(n)
         self._last_hit = np.zeros(n, bool)
@@ -173,8 +182,14 @@ class FrankaClutterEnv(EnvBase):
                 continue
             ep = self.episodes[self._next % len(self.episodes)]
             self._next += 1
-            ex = Executor(self._arm(ep), self.config)
-            ex.start(ep)
+            if self.warp is None:
+                ex = Executor(self._arm(ep), self.config)
+                ex.start(ep)
+            else:
+                if self._execs[i] is not None:
+                    self._execs[i].leave()
+                ex = _World(self._batch(ep), i)
+                ex.batch.start_worlds(np.array([i]), [ep])
             self._execs[i], self._eps[i] = ex, ep
             self._last_pen[i], self._last_hit[i] = 0.0, False
         return self._obs()
@@ -197,10 +212,18 @@ class FrankaClutterEnv(EnvBase):
                     raise InvalidAction(shape_error)
                 target = check_action(rows[i], lim, self.config.limit_tol)
             except InvalidAction as e:  # this episode ends; the others, and a collector, go on
-                ex.status, ex.error = "invalid", f"action of env {i}: {e}"
+                ex.invalidate(f"action of env {i}: {e}")
+                continue
+            if self.warp is not None:
+                ex.batch.targets[i] = target  # stepped below, with the rest of its scene's worlds
                 continue
             got = ex.advance(target)
             self._last_pen[i], self._last_hit[i] = got.depth_m, got.steps > 0
+        for batch in self._batches.values():
+            if batch.running().any():
+                got = batch.advance(batch.targets)
+                for i in np.flatnonzero(got["collision"] | (got["depth_m"] > 0)):
+                    self._last_pen[i], self._last_hit[i] = got["depth_m"][i], bool(got["collision"][i])
         out = self._obs()
         B = self.batch_size
         err = joint_error(out["q"].numpy(), out["q_goal"].numpy())  # the observed joints
@@ -218,3 +241,43 @@ class FrankaClutterEnv(EnvBase):
     def result(self, i: int = 0) -> dict:
         """The evaluator's row for env ``i``'s current episode."""
         return self._execs[i].result()
+
+    def _batch(self, episode: Episode):
+        from harness.warp.execute import BatchExecutor
+
+        sid = episode.scene.scene_id
+        if sid not in self._batches:
+            b = BatchExecutor(self._arm(episode), self.n_envs, self.config, self.warp)
+            b.start([episode] * self.n_envs)
+            b.status = ["idle"] * self.n_envs
+            b.targets = np.zeros((self.n_envs, 7))
+            self._batches[sid] = b
+        return self._batches[sid]
+
+
+class _World:
+    """Sub-environment ``w`` as world ``w`` of a ``BatchExecutor``: the ``Executor`` calls the env makes."""
+
+    def __init__(self, batch, w: int):
+        self.batch, self.w = batch, w
+
+    @property
+    def status(self) -> str:
+        return self.batch.status[self.w]
+
+    @property
+    def steps(self) -> int:
+        return int(self.batch.steps[self.w])
+
+    def observation(self) -> dict[str, np.ndarray]:
+        return self.batch.observation(self.w)
+
+    def invalidate(self, error: str) -> None:
+        self.batch.invalidate(self.w, error)
+
+    def leave(self) -> None:
+        """This sub-environment moves on: its world here stops counting."""
+        self.batch.status[self.w] = "idle"
+
+    def result(self) -> dict:
+        return self.batch.result(self.w)

@@ -14,6 +14,10 @@ Keys (batch dims B first):
     reward       (B, 1): 1 for success, 0 otherwise; every step ends its episode
     info         penetration_mm (B, 1), displacement_mm (B, 6) in DIRECTIONS order (NaN
                  where the row has none: an invalid grasp), status (B,) int64, a code of ``STATUS``
+
+``backend="warp"`` scores a step's grasps as MuJoCo Warp worlds, those of one object in one
+batch (``harness.warp.push_test``), on the env's ``device`` (``cuda``, or ``cpu`` for checks);
+the specs are the same.
 """
 
 from __future__ import annotations
@@ -36,6 +40,19 @@ from harness.sim.scene import scene_for
 STATUS = {"pending": 0, "success": 1, "fail": 2, "invalid": 3, "unstable": 4}
 
 
+def warp_config(backend: str, device: torch.device):
+    """``backend="warp"``: the ``WarpConfig`` of an env on ``device``; ``"mujoco"``: None."""
+    if backend not in ("mujoco", "warp"):
+        raise ValueError(f"backend must be 'mujoco' or 'warp', not {backend!r}")
+    if backend == "mujoco":
+        return None
+    from harness.warp.sim import WarpConfig
+
+    config = WarpConfig(device=str(torch.device(device)) if device is not None else "cpu")
+    config.check()
+    return config
+
+
 def done_spec(B: torch.Size) -> Composite:
     flag = lambda: Categorical(2, shape=(*B, 1), dtype=torch.bool)  # noqa: E731
     return Composite(done=flag(), terminated=flag(), truncated=flag(), shape=B)
@@ -45,8 +62,9 @@ class GraspEnv(EnvBase):
     def __init__(self, objects: str | list[str] = "test", hand: str = "shadow",
                  protocol: str | PushProtocol = DEFAULT, n_points: int = 2048,
                  batch_size=(), from_pixels: bool = False, pixels_shape: tuple[int, int] = (240, 320),
-                 camera: str = "corner", seed: int | None = 0, device="cpu"):
+                 camera: str = "corner", seed: int | None = 0, device="cpu", backend: str = "mujoco"):
         super().__init__(batch_size=torch.Size(batch_size), device=device)
+        self.warp = warp_config(backend, self.device)
         self.episode_objects = list(object_names(objects)) if isinstance(objects, str) else list(objects)
         if not self.episode_objects:
             raise ValueError("GraspEnv needs at least one object")
@@ -147,7 +165,7 @@ class GraspEnv(EnvBase):
                              f"(3 + 6 + {self.hand.n_joints} for hand {self.hand.name})")
         q = a.detach().cpu().double().numpy().reshape(self.n_envs, -1)
         names = [self.episode_objects[e % len(self.episode_objects)] for e in self._current]
-        rows = [self.score(name, qi) for name, qi in zip(names, q)]
+        rows = self.score_batch(names, q)
         out = self._obs(self._current, rows, q)
         B = self.batch_size
         out["reward"] = torch.tensor([[float(r["status"] == "success")] for r in rows]).reshape(*B, 1)
@@ -155,6 +173,26 @@ class GraspEnv(EnvBase):
         out["truncated"] = torch.zeros(*B, 1, dtype=torch.bool)
         out["done"] = torch.ones(*B, 1, dtype=torch.bool)
         return out
+
+    def score_batch(self, objects: list[str], q: np.ndarray) -> list[dict]:
+        """The rows of a step's grasps: one at a time, or on Warp each object's together."""
+        if self.warp is None:
+            return [self.score(name, qi) for name, qi in zip(objects, q)]
+        from harness.warp.push_test import push_test_batch
+
+        rows: list[dict | None] = [None] * len(objects)
+        todo: dict[str, list[int]] = {}
+        for i, (name, qi) in enumerate(zip(objects, q)):
+            err = validate_grasp(self.hand, qi)
+            if err is not None:
+                rows[i] = {"status": "invalid", "error": err, "penetration_mm": None, "displacement_mm": {}}
+            else:
+                todo.setdefault(name, []).append(i)
+        for name, idx in todo.items():
+            scene, _ = scene_for(self.hand, name, 1.0)
+            for i, row in zip(idx, push_test_batch(scene, [q[i] for i in idx], self.protocol, self.warp)):
+                rows[i] = row
+        return rows
 
     def score(self, obj: str, q: np.ndarray) -> dict:
         """One grasp through the evaluator's own path: validation, then the push test."""

@@ -101,10 +101,17 @@ class ContactReducer:
         self.steps = wp.zeros(n, dtype=int, device=dev)
         self.first = wp.full(n, wp.vec2i(-1, -1), dtype=wp.vec2i, device=dev)
 
-    def clear(self) -> None:
-        for a in (self.depth_m, self.force_n, self.self_contact, self.steps):
-            a.zero_()
-        self.first.fill_(wp.vec2i(-1, -1))
+    def clear(self, worlds: np.ndarray | None = None) -> None:
+        """Start counting again, in every world or in ``worlds``."""
+        if worlds is None:
+            for a in (self.depth_m, self.force_n, self.self_contact, self.steps):
+                a.zero_()
+            self.first.fill_(wp.vec2i(-1, -1))
+            return
+        for a in (self.depth_m, self.force_n, self.self_contact, self.steps, self.first):
+            v = a.numpy()
+            v[worlds] = -1 if a is self.first else 0
+            a.assign(v)
 
     def __call__(self, sim: BatchSim) -> None:
         d, c = sim.wd, sim.wd.contact

@@ -45,35 +45,57 @@ class BatchExecutor:
     # -- the episodes, all worlds at once (the TorchRL env drives these directly) --
 
     def start(self, episodes: list[Episode]) -> None:
+        """Every world at the start of its episode (``episodes[w]``)."""
         if len(episodes) != self.n:
             raise ValueError(f"a batch of {self.n} worlds runs {self.n} episodes, not {len(episodes)}")
-        c, arm, m = self.config, self.arm, self.arm.model
-        self.episodes = list(episodes)
-        q0 = np.stack([e.problem.q_start for e in episodes]).astype(float)
-        qpos = np.tile(m.qpos0, (self.n, 1))
-        qpos[:, arm.arm_qpos], qpos[:, arm.finger_qpos] = q0, c.fingers
-        ctrl = np.zeros((self.n, m.nu))
-        ctrl[:, arm.arm_act], ctrl[:, arm.finger_act] = q0, c.fingers
-        self.ctrl = ctrl
-        self.sim.set(qpos=qpos, qvel=np.zeros((self.n, m.nv)), act=np.zeros((self.n, m.na)),
-                     qacc_warmstart=np.zeros((self.n, m.nv)), ctrl=ctrl, time=np.zeros(self.n))
-        self.contacts.clear()
-        (qpos,) = self.sim.get("qpos")
-        self.q = qpos[:, arm.arm_qpos].copy()
-        self.history = np.repeat(self.q[:, None], c.history, axis=1)
-        n = self.n
+        n, H = self.n, self.config.history
+        self.episodes: list[Episode | None] = [None] * n
+        self.q, self.history = np.zeros((n, 7)), np.zeros((n, H, 7))
         self.path_len, self.think = np.zeros(n), np.zeros(n)
         self.steps = np.zeros(n, int)
-        self.status = ["running"] * n
+        self.status = ["idle"] * n
         self.error: list[str | None] = [None] * n
         self.first_contact: list[str | None] = [None] * n
         self.first_contact_step: list[int | None] = [None] * n
         self.totals = {"depth_m": np.zeros(n), "force_n": np.zeros(n), "steps": np.zeros(n, int),
                        "self_contact": np.zeros(n, bool)}
         self.ee = np.full((n, 3), np.nan)
-        for w in range(n):
+        self.ctrl = np.zeros((n, self.arm.model.nu))
+        self.start_worlds(np.arange(n), episodes)
+
+    def start_worlds(self, worlds: np.ndarray, episodes: list[Episode]) -> None:
+        """Worlds ``worlds`` at the start of ``episodes`` (one each); the other worlds go on as they were."""
+        c, arm, m = self.config, self.arm, self.arm.model
+        worlds = np.asarray(worlds, int)
+        q0 = np.stack([e.problem.q_start for e in episodes]).astype(float)
+        state = dict(zip(("qpos", "qvel", "act", "qacc_warmstart", "time"),
+                         self.sim.get("qpos", "qvel", "act", "qacc_warmstart", "time")))
+        state["qpos"][worlds] = m.qpos0
+        state["qpos"][worlds[:, None], arm.arm_qpos[None]] = q0
+        state["qpos"][worlds[:, None], arm.finger_qpos[None]] = c.fingers
+        for k in ("qvel", "act", "qacc_warmstart", "time"):
+            state[k][worlds] = 0.0
+        self.ctrl[worlds] = 0.0
+        self.ctrl[worlds[:, None], arm.arm_act[None]] = q0
+        self.ctrl[worlds[:, None], arm.finger_act[None]] = c.fingers
+        self.sim.set(ctrl=self.ctrl, **state)
+        self.contacts.clear(worlds)
+        (qpos,) = self.sim.get("qpos")
+        for w, ep in zip(worlds, episodes):
+            self.episodes[w] = ep
+            self.q[w] = qpos[w, arm.arm_qpos]
+            self.history[w] = self.q[w]
+            self.path_len[w] = self.think[w] = 0.0
+            self.steps[w] = 0
+            self.status[w], self.error[w] = "running", None
+            self.first_contact[w] = self.first_contact_step[w] = None
+            for t in self.totals.values():
+                t[w] = 0
+            self.ee[w] = np.nan
             self._settle(w)
-        self._end(~self.running(), final=False)
+        done = np.zeros(self.n, bool)
+        done[worlds] = [self.status[w] != "running" for w in worlds]
+        self._end(done, final=False)
 
     def running(self) -> np.ndarray:
         return np.array([s == "running" for s in self.status])
