@@ -70,6 +70,7 @@ nav:
   - Models and training: models.md
   - Results: results.md
   - Speed and Ray: speed.md
+  - MuJoCo Warp on a GPU: warp.md
   - TorchRL and dm_control: torchrl.md
   - Scenes, videos and reports: scenes.md
   - Bring your own model: plugins.md
@@ -81,5 +82,6 @@ nav:
       - The grasp benchmark: reference/grasp.md
       - The clutter benchmark: reference/arm.md
       - Environments: reference/envs.md
+      - The Warp backend: reference/warp.md
       - Hands and objects: reference/sim.md
       - policies: reference/policies.md

@@ -10,6 +10,12 @@ differences, and it lists every disagreement with both displacements.
     python scripts/warp_agreement.py [--protocol strict] [--device cuda|cpu] [--worlds 4096] \
         [--workers 2] [--out results/warp_agreement]
 
+``--plans`` does the same for plan-eval on a small clutter set (made under ``--out``): the
+``l2``, ``ompl`` and ``diffusion`` planners, each row's status, collision flag and success
+compared, with the spread of the path-length and contact-step differences.
+
+    python scripts/warp_agreement.py --plans [--planners l2,ompl,diffusion] [--device cuda|cpu]
+
 Every evaluation is a grasp-eval result folder under ``--out``, so a killed run resumes.
 """
 
@@ -79,6 +85,54 @@ def compare(cpu: dict[int, dict], warp: dict[int, dict], labels: list[str], limi
     return out
 
 
+def compare_plans(cpu: dict[str, dict], warp: dict[str, dict]) -> dict:
+    keys = sorted(cpu)
+    ok = lambda r: r["status"] == "reached" and not r["collision"]  # noqa: E731
+    dl = [abs(warp[k]["path_length_rad"] - cpu[k]["path_length_rad"]) for k in keys]
+    dc = [abs(warp[k]["contact_steps"] - cpu[k]["contact_steps"]) for k in keys]
+    return {"n": len(keys), "status_agree": float(np.mean([cpu[k]["status"] == warp[k]["status"] for k in keys])),
+            "collision_agree": float(np.mean([cpu[k]["collision"] == warp[k]["collision"] for k in keys])),
+            "success_agree": float(np.mean([ok(cpu[k]) == ok(warp[k]) for k in keys])),
+            "cpu_success": float(np.mean([ok(cpu[k]) for k in keys])),
+            "warp_success": float(np.mean([ok(warp[k]) for k in keys])),
+            "steps_equal": float(np.mean([cpu[k]["steps"] == warp[k]["steps"] for k in keys])),
+            "path_diff_rad_max": float(max(dl)), "contact_steps_diff_max": int(max(dc)),
+            "disagree": [{"index": k, "cpu": [cpu[k]["status"], cpu[k]["collision"], cpu[k]["steps"]],
+                          "warp": [warp[k]["status"], warp[k]["collision"], warp[k]["steps"]]}
+                         for k in keys if ok(cpu[k]) != ok(warp[k]) or cpu[k]["status"] != warp[k]["status"]
+                         or cpu[k]["collision"] != warp[k]["collision"]]}
+
+
+def plans(args, warp: WarpConfig) -> None:
+    from harness.arm.dataset import make_dataset
+    from harness.arm.evaluate import evaluate_planner
+
+    root = args.out / "clutter"
+    if not (root / "dataset.json").exists():
+        make_dataset(root, n_scenes=8, n_test=4, trajectories_per_scene=4, workers=args.workers, progress=False)
+    report = {}
+    for planner in args.planners.split(","):
+        t = time.perf_counter()
+        evaluate_planner(planner, root, "test", args.out / f"plans_cpu_{planner}", workers=args.workers,
+                         progress=False)
+        cpu_s = time.perf_counter() - t
+        t = time.perf_counter()
+        evaluate_planner(planner, root, "test", args.out / f"plans_warp_{planner}", warp=warp, progress=False)
+        warp_s = time.perf_counter() - t
+        rows = [{r["index"]: r for r in map(json.loads, (args.out / f"plans_{k}_{planner}" / "plans.jsonl")
+                                            .read_text().splitlines())} for k in ("cpu", "warp")]
+        report[planner] = compare_plans(*rows) | {"cpu_s": round(cpu_s, 1), "warp_s": round(warp_s, 1)}
+        print(planner, json.dumps(report[planner]), flush=True)
+    (args.out / "agreement_plans.json").write_text(json.dumps(report, indent=1))
+    print("| planner | problems | status agree | collision agree | success agree | CPU success | Warp success | "
+          "same steps | max |Δ path| (rad) | max |Δ contact steps| |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for name, r in report.items():
+        print(f"| `{name}` | {r['n']} | {r['status_agree']:.3f} | {r['collision_agree']:.3f} | "
+              f"{r['success_agree']:.3f} | {r['cpu_success']:.3f} | {r['warp_success']:.3f} | {r['steps_equal']:.3f} | "
+              f"{r['path_diff_rad_max']:.4f} | {r['contact_steps_diff_max']} |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--protocol", default="strict")
@@ -86,6 +140,8 @@ def main() -> None:
     ap.add_argument("--worlds", type=int, default=4096)
     ap.add_argument("--workers", type=int, default=2, help="CPU evaluator workers")
     ap.add_argument("--out", type=Path, default=Path("results/warp_agreement"))
+    ap.add_argument("--plans", action="store_true", help="plan-eval's agreement instead of grasp-eval's")
+    ap.add_argument("--planners", default="l2,ompl,diffusion")
     args = ap.parse_args()
     try:
         protocol = get_protocol(args.protocol)
@@ -94,6 +150,9 @@ def main() -> None:
     except ValueError as e:
         sys.exit(f"warp_agreement: {e}")
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.plans:
+        plans(args, warp)
+        return
     both, labels = grasp_sets(args.out, args.workers)
     wall = {}
     t = time.perf_counter()

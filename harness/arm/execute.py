@@ -85,6 +85,31 @@ def check_action(target, limits: np.ndarray, tol: float) -> np.ndarray:
     return a
 
 
+def episode_row(config: ExecConfig, problem: Problem, status: str, steps: int, contact_steps: int,
+                self_contact: bool, depth_m: float, force_n: float, first_contact: str | None,
+                first_contact_step: int | None, path_len_rad: float, q: np.ndarray, ee: np.ndarray,
+                think_s: float, error: str | None) -> dict:
+    """An episode's row from what its execution measured (an episode still running is a timeout)."""
+    status = "timeout" if status == "running" else status
+    return {
+        "status": status,
+        "steps": int(steps) if status == "reached" else config.max_steps,
+        "steps_run": int(steps),
+        "collision": bool(contact_steps > 0),
+        "self_collision": bool(self_contact),
+        "contact_steps": int(contact_steps),
+        "max_penetration_mm": _finite(float(depth_m) * 1000),
+        "max_contact_force_n": _finite(float(force_n), 3),
+        "first_contact": first_contact,
+        "first_contact_step": first_contact_step,
+        "path_length_rad": round(float(path_len_rad), 6),
+        "final_joint_error_rad": round(float(np.linalg.norm(q - problem.q_goal)), 6),
+        "final_ee_position_error_mm": _finite(float(np.linalg.norm(ee - problem.goal_pose[:3])) * 1000),
+        "planning_time_ms_per_step": round(float(think_s) * 1000 / max(int(steps), 1), 4),
+        "error": error,
+    }
+
+
 class Executor:
     """Runs episodes on one scene's compiled model (built with its contact sensors)."""
 
@@ -226,25 +251,9 @@ class Executor:
                             pen.self_contact or last.self_contact)
 
     def result(self) -> dict:
-        c, p = self.config, self.episode.problem
-        status = "timeout" if self.status == "running" else self.status
-        return {
-            "status": status,
-            "steps": self.steps if status == "reached" else c.max_steps,
-            "steps_run": self.steps,
-            "collision": self.contact_steps > 0,
-            "self_collision": self.self_contact,
-            "contact_steps": self.contact_steps,
-            "max_penetration_mm": _finite(self.deepest * 1000),
-            "max_contact_force_n": _finite(self.max_force, 3),
-            "first_contact": self.first_contact,
-            "first_contact_step": self.first_contact_step,
-            "path_length_rad": round(self.path_len, 6),
-            "final_joint_error_rad": round(float(np.linalg.norm(self._q - p.q_goal)), 6),
-            "final_ee_position_error_mm": _finite(float(np.linalg.norm(self.ee() - p.goal_pose[:3])) * 1000),
-            "planning_time_ms_per_step": round(self.think * 1000 / max(self.steps, 1), 4),
-            "error": self.error,
-        }
+        return episode_row(self.config, self.episode.problem, self.status, self.steps, self.contact_steps,
+                           self.self_contact, self.deepest, self.max_force, self.first_contact,
+                           self.first_contact_step, self.path_len, self._q, self.ee(), self.think, self.error)
 
     def run(self, episode: Episode, planner: Planner, on_step: Callable[["Executor"], None] | None = None) -> dict:
         """A whole episode with ``planner``: the direct evaluator's loop.

@@ -21,14 +21,10 @@ import time
 import numpy as np
 
 from harness.arm.contacts import pair_name
-from harness.arm.execute import Episode, ExecConfig, InvalidAction, check_action
+from harness.arm.execute import Episode, ExecConfig, InvalidAction, check_action, episode_row
 from harness.arm.scene import ArmModel
 from harness.warp.contacts import ContactReducer
 from harness.warp.sim import BatchSim, WarpConfig
-
-
-def _finite(x: float, digits: int = 4) -> float | None:
-    return round(float(x), digits) if np.isfinite(x) else None
 
 
 class BatchExecutor:
@@ -191,26 +187,11 @@ class BatchExecutor:
                 t["self_contact"][w] |= last["self_contact"][w]
 
     def result(self, w: int) -> dict:
-        c, p = self.config, self.episodes[w].problem
-        status = "timeout" if self.status[w] == "running" else self.status[w]
         t = self.totals
-        return {
-            "status": status,
-            "steps": int(self.steps[w]) if status == "reached" else c.max_steps,
-            "steps_run": int(self.steps[w]),
-            "collision": bool(t["steps"][w] > 0),
-            "self_collision": bool(t["self_contact"][w]),
-            "contact_steps": int(t["steps"][w]),
-            "max_penetration_mm": _finite(t["depth_m"][w] * 1000),
-            "max_contact_force_n": _finite(t["force_n"][w], 3),
-            "first_contact": self.first_contact[w],
-            "first_contact_step": self.first_contact_step[w],
-            "path_length_rad": round(float(self.path_len[w]), 6),
-            "final_joint_error_rad": round(float(np.linalg.norm(self.q[w] - p.q_goal)), 6),
-            "final_ee_position_error_mm": _finite(float(np.linalg.norm(self.ee[w] - p.goal_pose[:3])) * 1000),
-            "planning_time_ms_per_step": round(float(self.think[w]) * 1000 / max(int(self.steps[w]), 1), 4),
-            "error": self.error[w],
-        }
+        return episode_row(self.config, self.episodes[w].problem, self.status[w], self.steps[w], t["steps"][w],
+                           t["self_contact"][w], t["depth_m"][w], t["force_n"][w], self.first_contact[w],
+                           self.first_contact_step[w], self.path_len[w], self.q[w], self.ee[w], self.think[w],
+                           self.error[w])
 
     def run(self, episodes: list[Episode], planner) -> list[dict]:
         """Every episode with its own copy of ``planner`` (reset/act), acting world by world."""
