@@ -58,7 +58,8 @@ def _warp(args):
         return None
     from harness.warp.sim import WarpConfig
 
-    config = WarpConfig(device=args.warp_device or "cuda", worlds=args.warp_worlds or WarpConfig.worlds)
+    config = WarpConfig(device=args.warp_device or "cuda",
+                        worlds=WarpConfig.worlds if args.warp_worlds is None else args.warp_worlds)
     config.check()
     return config
 

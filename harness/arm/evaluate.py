@@ -98,7 +98,8 @@ def _scene_task(args) -> list[dict]:
 def _warp_scene_rows(args) -> list[dict]:
     """The chosen problems of one scene as the worlds of MuJoCo Warp batches (``harness.warp``)."""
     from harness.warp.execute import BatchExecutor
-    from harness.warp.sim import WarpConfig, put_model
+    from harness.warp.push_test import GROW as _GROW
+    from harness.warp.sim import Overflow, WarpConfig, put_model
 
     root, sid, ks, spec, cfg, warp = args
     warp = WarpConfig(**warp)
@@ -110,8 +111,17 @@ def _warp_scene_rows(args) -> list[dict]:
     rows = []
     for j in range(0, len(ks), warp.worlds):
         chunk = ks[j:j + warp.worlds]
-        ex = BatchExecutor(arm, len(chunk), ExecConfig(**cfg), warp, wmodel=wmodel)
-        for k, row in zip(chunk, ex.run([episodes[k] for k in chunk], _WORKER["planner"])):
+        for _ in range(_GROW + 1):
+            try:
+                ex = BatchExecutor(arm, len(chunk), ExecConfig(**cfg), warp, wmodel=wmodel)
+                got = ex.run([episodes[k] for k in chunk], _WORKER["planner"])
+                break
+            except Overflow:  # run the chunk again, from its start, with more room
+                warp = warp.grow()
+        else:
+            raise Overflow(f"scene {sid}: contacts or constraint rows past {warp.contacts_per_world} / "
+                           f"{warp.rows_per_world} per world even after growing the buffers")
+        for k, row in zip(chunk, got):
             row.update(index=f"{sid:04d}/{k:03d}", scene_id=sid, problem=k, family=episodes[k].problem.family)
             rows.append(row)
     return rows

@@ -177,6 +177,7 @@ class FrankaClutterEnv(EnvBase):
         mask = None
         if tensordict is not None and "_reset" in tensordict.keys():
             mask = tensordict["_reset"].reshape(-1).cpu().numpy()
+        starts: dict[int, list] = {}  # on Warp: the worlds to start, by scene
         for i in range(self.n_envs):
             if mask is not None and not mask[i] and self._execs[i] is not None:
                 continue
@@ -189,9 +190,13 @@ class FrankaClutterEnv(EnvBase):
                 if self._execs[i] is not None:
                     self._execs[i].leave()
                 ex = _World(self._batch(ep), i)
-                ex.batch.start_worlds(np.array([i]), [ep])
+                starts.setdefault(ep.scene.scene_id, []).append((i, ep))
             self._execs[i], self._eps[i] = ex, ep
             self._last_pen[i], self._last_hit[i] = 0.0, False
+        for sid, pairs in starts.items():  # one start per batch, whatever the number of worlds
+            self._batches[sid].start_worlds(np.array([i for i, _ in pairs]), [ep for _, ep in pairs])
+        for sid in [s for s, b in self._batches.items() if not any(getattr(e, "batch", None) is b for e in self._execs)]:
+            del self._batches[sid]  # no sub-environment is in that scene now: free its worlds
         return self._obs()
 
     def _step(self, tensordict: TensorDict) -> TensorDict:
@@ -222,7 +227,7 @@ class FrankaClutterEnv(EnvBase):
         for batch in self._batches.values():
             if batch.running().any():
                 got = batch.advance(batch.targets)
-                for i in np.flatnonzero(got["collision"] | (got["depth_m"] > 0)):
+                for i in np.flatnonzero(got["live"]):  # world i of this batch is sub-environment i's
                     self._last_pen[i], self._last_hit[i] = got["depth_m"][i], bool(got["collision"][i])
         out = self._obs()
         B = self.batch_size

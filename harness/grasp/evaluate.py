@@ -86,7 +86,7 @@ def _warp_rows(todo: list[tuple], hand: HandSpec, protocol: PushProtocol, warp: 
         wmodel = put_model(protocol_model(scene, protocol)[0], warp)
         for k in range(0, len(group), warp.worlds):
             batch = group[k:k + warp.worlds]
-            rows = push_test_batch(scene, [np.asarray(t[4]) for t in batch], protocol, warp, wmodel=wmodel)
+            rows, warp = push_test_batch(scene, [np.asarray(t[4]) for t in batch], protocol, warp, wmodel=wmodel)
             for t, row in zip(batch, rows):
                 row["index"] = t[0]
                 yield row

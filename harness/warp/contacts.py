@@ -11,6 +11,9 @@ edge forces, as ``mj_contactForce`` decodes it). Per world and since the last ``
     steps               physics steps that began in contact
     self_contact        one of those contacts joined two arm links
     first               (geom1, geom2) of the deepest contact at the first such step, or (-1, -1)
+
+and, since the last ``window()``, the deepest penetration, largest force and self-contact
+(``window_*``: one planning step's, for the TorchRL env).
 """
 
 from __future__ import annotations
@@ -27,7 +30,8 @@ def _per_contact(nacon: wp.array(dtype=int), geom: wp.array(dtype=wp.vec2i), dis
                  dim: wp.array(dtype=int), efc_address: wp.array2d(dtype=int), worldid: wp.array(dtype=int),
                  efc_force: wp.array2d(dtype=float), is_arm: wp.array(dtype=int), is_world: wp.array(dtype=int),
                  pyramidal: int, step_min: wp.array(dtype=float), step_hits: wp.array(dtype=int),
-                 force_n: wp.array(dtype=float), self_contact: wp.array(dtype=int)):
+                 force_n: wp.array(dtype=float), self_contact: wp.array(dtype=int),
+                 window_force_n: wp.array(dtype=float), window_self: wp.array(dtype=int)):
     c = wp.tid()
     if c >= nacon[0]:
         return
@@ -41,14 +45,16 @@ def _per_contact(nacon: wp.array(dtype=int), geom: wp.array(dtype=wp.vec2i), dis
     wp.atomic_add(step_hits, w, 1)
     if hit_self:
         wp.atomic_max(self_contact, w, 1)
+        wp.atomic_max(window_self, w, 1)
     adr = efc_address[c, 0]
     if adr >= 0:
         f = efc_force[w, adr]
-        if pyramidal != 0 and dim[c] > 1:
+        if pyramidal != 0 and dim[c] > 1:  # the rows of a pyramid need not be adjacent
             f = float(0.0)
             for j in range(2 * (dim[c] - 1)):
-                f += efc_force[w, adr + j]
+                f += efc_force[w, efc_address[c, j]]
         wp.atomic_max(force_n, w, f)
+        wp.atomic_max(window_force_n, w, f)
 
 
 @wp.kernel
@@ -71,11 +77,12 @@ def _deepest(nacon: wp.array(dtype=int), geom: wp.array(dtype=wp.vec2i), dist: w
 @wp.kernel
 def _per_world(geom: wp.array(dtype=wp.vec2i), step_min: wp.array(dtype=float), step_hits: wp.array(dtype=int),
                candidate: wp.array(dtype=int), depth_m: wp.array(dtype=float), steps: wp.array(dtype=int),
-               first: wp.array(dtype=wp.vec2i)):
+               first: wp.array(dtype=wp.vec2i), window_depth_m: wp.array(dtype=float)):
     w = wp.tid()
     if step_hits[w] > 0:
         steps[w] += 1
         depth_m[w] = wp.max(depth_m[w], -wp.min(step_min[w], 0.0))
+        window_depth_m[w] = wp.max(window_depth_m[w], -wp.min(step_min[w], 0.0))
         if first[w][0] < 0 and candidate[w] < 2147483647:
             first[w] = geom[candidate[w]]
     step_min[w] = 1.0e10
@@ -100,6 +107,14 @@ class ContactReducer:
         self.self_contact = wp.zeros(n, dtype=int, device=dev)
         self.steps = wp.zeros(n, dtype=int, device=dev)
         self.first = wp.full(n, wp.vec2i(-1, -1), dtype=wp.vec2i, device=dev)
+        self.window_depth_m = wp.zeros(n, dtype=float, device=dev)
+        self.window_force_n = wp.zeros(n, dtype=float, device=dev)
+        self.window_self = wp.zeros(n, dtype=int, device=dev)
+
+    def window(self) -> None:
+        """Start a new window (one planning step)."""
+        for a in (self.window_depth_m, self.window_force_n, self.window_self):
+            a.zero_()
 
     def clear(self, worlds: np.ndarray | None = None) -> None:
         """Start counting again, in every world or in ``worlds``."""
@@ -119,15 +134,17 @@ class ContactReducer:
         wp.launch(_per_contact, dim=d.naconmax, device=dev,
                   inputs=[d.nacon, c.geom, c.dist, c.dim, c.efc_address, c.worldid, d.efc.force, self._is_arm,
                           self._is_world, self._pyramidal, self._step_min, self._step_hits, self.force_n,
-                          self.self_contact])
+                          self.self_contact, self.window_force_n, self.window_self])
         wp.launch(_deepest, dim=d.naconmax, device=dev,
                   inputs=[d.nacon, c.geom, c.dist, c.worldid, self._is_arm, self._is_world, self._step_min,
                           self._step_hits, self.first, self._candidate])
         wp.launch(_per_world, dim=sim.n, device=dev,
                   inputs=[c.geom, self._step_min, self._step_hits, self._candidate, self.depth_m, self.steps,
-                          self.first])
+                          self.first, self.window_depth_m])
 
     def read(self) -> dict[str, np.ndarray]:
         return {"depth_m": self.depth_m.numpy().astype(float), "force_n": self.force_n.numpy().astype(float),
                 "steps": self.steps.numpy().copy(), "self_contact": self.self_contact.numpy() > 0,
-                "first": self.first.numpy().copy()}
+                "first": self.first.numpy().copy(), "window_depth_m": self.window_depth_m.numpy().astype(float),
+                "window_force_n": self.window_force_n.numpy().astype(float),
+                "window_self_contact": self.window_self.numpy() > 0}

@@ -28,7 +28,10 @@ from harness.warp.sim import BatchSim, WarpConfig
 
 
 class BatchExecutor:
-    """Runs up to ``n`` episodes of one scene's ``ArmModel`` as the worlds of one batch."""
+    """Runs up to ``n`` episodes of one scene's ``ArmModel`` as the worlds of one batch.
+
+    A step that overflows the contact or constraint buffers raises ``Overflow`` (plan-eval then
+    runs the batch again with more room)."""
 
     def __init__(self, arm: ArmModel, n: int, config: ExecConfig = ExecConfig(), warp: WarpConfig = WarpConfig(),
                  wmodel=None):
@@ -66,6 +69,9 @@ class BatchExecutor:
         q0 = np.stack([e.problem.q_start for e in episodes]).astype(float)
         state = dict(zip(("qpos", "qvel", "act", "qacc_warmstart", "time"),
                          self.sim.get("qpos", "qvel", "act", "qacc_warmstart", "time")))
+        flags = self.sim.wd.overflow.numpy()
+        flags[worlds] = 0  # a world's bad-acceleration bit is its own episode's, not the next one's
+        self.sim.wd.overflow.assign(flags)
         state["qpos"][worlds] = m.qpos0
         state["qpos"][worlds[:, None], arm.arm_qpos[None]] = q0
         state["qpos"][worlds[:, None], arm.finger_qpos[None]] = c.fingers
@@ -129,11 +135,12 @@ class BatchExecutor:
         for w in np.flatnonzero(live):
             self.ctrl[w, arm.arm_act] = targets[w]
         before = self.contacts.read()
+        self.contacts.window()
         self.sim.set(forward=False, ctrl=self.ctrl)
         self.sim.step(c.physics_steps, after=self.contacts)
         now = self.contacts.read()
-        step = {k: now[k] - before[k] if k == "steps" else now[k] for k in ("depth_m", "force_n", "steps")}
-        step["self_contact"] = now["self_contact"]
+        step = {"depth_m": now["window_depth_m"], "force_n": now["window_force_n"],
+                "steps": now["steps"] - before["steps"], "self_contact": now["window_self_contact"]}
         for k in ("depth_m", "force_n", "steps", "self_contact"):
             self.totals[k] = np.where(live, now[k], self.totals[k])
         for w in np.flatnonzero(live & (now["first"][:, 0] >= 0) & (before["first"][:, 0] < 0)):
@@ -160,6 +167,7 @@ class BatchExecutor:
         self._end(unstable, final=False)  # first: the end effector where the last step left it
         self._end(ended & ~unstable, final=True)
         step["collision"] = live & (step["steps"] > 0)
+        step["live"] = live
         return step
 
     def _end(self, worlds: np.ndarray, final: bool) -> None:

@@ -26,7 +26,7 @@ from harness.grasp.push_test import direction_vector, start_test, verdict
 from harness.sim.scene import GraspScene
 from harness.warp.sim import BatchSim, Overflow, WarpConfig, put_model
 
-_GROW = 4  # times a batch is run again with doubled buffers before giving up
+GROW = 4  # times a batch is run again with doubled buffers before giving up
 
 
 
@@ -82,9 +82,9 @@ class _Batch:
         for w, msg in zip(worlds, why):
             self.alive[w], self.error[w] = False, msg
         self.force[worlds] = 0.0
-        qpos, qvel = self.sim.get("qpos", "qvel")
-        qpos[worlds], qvel[worlds] = self.start["qpos"][worlds], 0.0
-        self.sim.set(forward=False, qpos=qpos, qvel=qvel)
+        qpos, qvel, warm = self.sim.get("qpos", "qvel", "qacc_warmstart")
+        qpos[worlds], qvel[worlds], warm[worlds] = self.start["qpos"][worlds], 0.0, 0.0
+        self.sim.set(forward=False, qpos=qpos, qvel=qvel, qacc_warmstart=warm)
 
     def steps(self, n: int, ref: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         """Step every world n times; each world's displacement (m) and rotation (deg) from ``ref``."""
@@ -140,6 +140,8 @@ def _run(scene: GraspScene, protocol: PushProtocol, plans: list, start: dict[str
     p = protocol
     m, _ = protocol_model(scene, p)
     n = len(plans)
+    schedule = [steps for _, steps in plans[0].targets]
+    assert all([steps for _, steps in pl.targets] == schedule for pl in plans), "closings of unequal lengths"
     sim = BatchSim(m, n, config, wmodel=wmodel)
     sim.set(**start)
     run = _Batch(scene, sim, p, start)
@@ -184,11 +186,13 @@ def _run(scene: GraspScene, protocol: PushProtocol, plans: list, start: dict[str
 
 
 def push_test_batch(scene: GraspScene, grasps: list[np.ndarray], protocol: PushProtocol,
-                    config: WarpConfig, wmodel=None) -> list[dict]:
+                    config: WarpConfig, wmodel=None) -> tuple[list[dict], WarpConfig]:
     """``push_test`` of every (validated) grasp of one scene, as the worlds of one batch.
 
-    Returns one row per grasp, in order, with the fields ``push_test`` gives. ``wmodel``: the
-    protocol model already on the device (``put_model``), to reuse across batches of a scene."""
+    Returns one row per grasp, in order, with the fields ``push_test`` gives, and the config
+    whose buffers were enough (``config``, or a grown one: pass it to the next batch).
+    ``wmodel``: the protocol model already on the device (``put_model``), to reuse across
+    batches of a scene."""
     p = protocol
     m, d = protocol_model(scene, p)
     rows, plans, live = [], [], []
@@ -203,10 +207,10 @@ def push_test_batch(scene: GraspScene, grasps: list[np.ndarray], protocol: PushP
         for k in start:
             start[k].append(getattr(d, k).copy())
     if not live:
-        return rows
+        return rows, config
     state = {k: np.stack(v) for k, v in start.items()}
     wmodel = put_model(m, config) if wmodel is None else wmodel
-    for _ in range(_GROW + 1):
+    for _ in range(GROW + 1):
         try:
             sim_rows, _ = _run(scene, p, plans, state, config, wmodel)
             break
@@ -217,4 +221,4 @@ def push_test_batch(scene: GraspScene, grasps: list[np.ndarray], protocol: PushP
                        "per world even after growing the buffers")
     for i, sim_row in zip(live, sim_rows):
         rows[i].update(sim_row)
-    return rows
+    return rows, config

@@ -19,6 +19,10 @@ canonical rows, order-invariant reductions), so the same inputs give the same ro
 from __future__ import annotations
 
 import dataclasses
+import os
+import sys
+import tempfile
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import mujoco
@@ -42,8 +46,27 @@ class Overflow(HarnessError, RuntimeError):
     """A step needed more contact or constraint buffer than the batch was made with."""
 
 
+@contextmanager
+def _no_cuda_driver_noise():
+    """Drop the lines Warp's native layer writes to stderr about a CUDA driver it cannot find
+    (on every machine without an NVIDIA GPU); ``WarpConfig.check`` says it in one line instead."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as f:
+        os.dup2(f.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            f.seek(0)
+            for line in f.read().decode(errors="replace").splitlines():
+                if line.strip() and not line.startswith("Warp CUDA"):
+                    print(line, file=sys.stderr)
+
+
 def load():
-    """``(warp, mujoco_warp)``, imported on first use; ``WarpMissing`` names the install."""
+    """``(warp, mujoco_warp)``, imported and initialised on first use; ``WarpMissing`` names the install."""
     try:
         import warp
 
@@ -51,6 +74,8 @@ def load():
         import mujoco_warp
     except ImportError as e:
         raise WarpMissing(f"--backend warp needs MuJoCo Warp ({e.name} is not installed): {INSTALL}") from None
+    with _no_cuda_driver_noise():
+        warp.init()
     return warp, mujoco_warp
 
 
@@ -78,7 +103,8 @@ class WarpConfig:
         """Import Warp and check the device exists; return its name. One line on failure."""
         wp, _ = load()
         try:
-            return str(wp.get_device(self.device))
+            with _no_cuda_driver_noise():
+                return str(wp.get_device(self.device))
         except (RuntimeError, ValueError) as e:
             raise WarpUnsupported(f"--warp-device {self.device}: {' '.join(str(e).split())}"
                                   + (" (no NVIDIA GPU here; --warp-device cpu runs slowly)"

@@ -1,6 +1,7 @@
-"""The MuJoCo Warp backend on Warp's CPU device: physics against a closed form, verdicts
-against the CPU evaluator, and the one-line refusals. A few worlds and short protocols keep it
-small; the first run compiles Warp's kernels (about a minute, then cached under ~/.cache/warp)."""
+"""The grasp side of the MuJoCo Warp backend on Warp's CPU device: physics against a closed
+form, verdicts against the CPU evaluator, and the one-line refusals. A few worlds and short
+protocols keep it small; the first run compiles Warp's kernels (a few minutes, then cached
+under ~/.cache/warp). The arm side: test_warp_arm.py."""
 
 from __future__ import annotations
 
@@ -86,6 +87,36 @@ def test_grasp_eval_on_warp_gives_the_cpu_verdicts(mixed, tmp_path):
     assert again == warp
 
 
+def test_every_protocol_path_gives_the_cpu_rows(mixed, tmp_path):
+    """Ramped targets, forces and measures at the body origin, resets between pushes, the initial
+    reference, the displacement at the end, the scale closing and the pre-grasp check (the
+    physics of the strict preset, so no new kernels)."""
+    p = get_protocol("strict", hand_max_speed=0.8, force_at="origin", measure_at="origin", reset_between=True,
+                     reference="initial", displacement="end", squeeze="scale", approach_s=0.04, approach_waypoints=2,
+                     pregrasp_max_penetration_mm=1.5, settle_s=0.05, push_s=0.05)
+    evaluate_file(mixed, tmp_path / "cpu", p, progress=False)
+    evaluate_file(mixed, tmp_path / "warp", p, progress=False, warp=CPU)
+    rows = [{r["index"]: r for r in map(json.loads, (tmp_path / k / "grasps.jsonl").read_text().splitlines())}
+            for k in ("cpu", "warp")]
+    errors = [str(r["error"]) for r in rows[0].values()]
+    assert any(e.startswith("pre-grasp") for e in errors) and "None" in errors  # both kinds of row
+    for i, c in rows[0].items():
+        w = rows[1][i]
+        assert (c["status"], c["error"] is None, c["settle_mm"] is None) == \
+            (w["status"], w["error"] is None, w["settle_mm"] is None), (i, c, w)
+        for k, v in c["displacement_mm"].items():
+            assert abs(v - w["displacement_mm"][k]) < 0.5 + 0.05 * v, (i, k, v, w["displacement_mm"][k])
+
+
+@pytest.mark.slow  # each preset's solver options compile kernels of their own (minutes, once)
+@pytest.mark.parametrize("preset", ["scenediffuser", "dexgraspbench"])
+def test_the_other_presets_run_on_warp_with_the_cpu_verdicts(mixed, tmp_path, preset):
+    p = get_protocol(preset, settle_s=0.02, push_s=0.02, approach_s=0.04)
+    cpu = evaluate_file(mixed, tmp_path / "cpu", p, progress=False)
+    warp = evaluate_file(mixed, tmp_path / "warp", p, progress=False, warp=CPU)
+    assert warp["success_rate"] == cpu["success_rate"] and warp["n_unstable"] == cpu["n_unstable"]
+
+
 def test_a_batch_too_small_for_its_contacts_is_run_again_with_more_room(mixed, tmp_path, monkeypatch):
     """Two contacts per world cannot hold a grasp's; the rows equal those of roomy buffers."""
     p = get_protocol("strict", settle_s=0.05, push_s=0.02)
@@ -124,50 +155,26 @@ def test_without_warp_the_backend_says_what_to_install(monkeypatch):
         load()
 
 
-def test_the_cli_refuses_warp_flags_without_the_warp_backend(mixed, tmp_path):
+@pytest.mark.parametrize("flags, message", [
+    (["--warp-worlds", "8"], "--warp-device and --warp-worlds are for --backend warp"),
+    (["--backend", "warp", "--warp-device", "cpu", "--warp-worlds", "0"], "--warp-worlds must be at least 1, not 0"),
+    (["--backend", "warp", "--warp-device", "tpu"], "--warp-device must be cuda, cuda:N or cpu, not 'tpu'"),
+])
+def test_the_cli_refuses_bad_warp_flags_in_one_line(mixed, tmp_path, flags, message):
     r = subprocess.run([sys.executable, "-m", "harness.cli", "grasp-eval", str(mixed), "--out", str(tmp_path / "o"),
-                        "--warp-worlds", "8"], capture_output=True, text=True)
-    assert r.returncode == 2 and r.stderr.strip().splitlines()[-1].endswith("--warp-device and --warp-worlds are for "
-                                                                          "--backend warp")
+                        *flags], capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.strip().splitlines() == [f"harness grasp-eval: error: {message}"], r.stderr
 
 
-def _plan_rows(folder) -> list[dict]:
-    return sorted((json.loads(x) for x in (folder / "plans.jsonl").read_text().splitlines()), key=lambda r: r["index"])
+def test_without_a_gpu_cuda_is_refused_in_one_line(mixed, tmp_path):
+    from harness.warp.sim import load
 
-
-def test_a_clutter_episode_on_warp_collides_as_on_the_cpu(clutter_small, tmp_path):
-    """The blind ``goal`` planner drives a finger into the table: the same contact, found on the device."""
-    from harness.arm.evaluate import evaluate_planner
-
-    kw = dict(problems_per_scene=2, progress=False)
-    cpu = evaluate_planner("goal", clutter_small, "test", tmp_path / "cpu", **kw)
-    warp = evaluate_planner("goal", clutter_small, "test", tmp_path / "warp", warp=CPU, **kw)
-    a, b = _plan_rows(tmp_path / "cpu"), _plan_rows(tmp_path / "warp")
-    assert [r["status"] for r in a] == [r["status"] for r in b]
-    assert [r["collision"] for r in a] == [r["collision"] for r in b] and any(r["collision"] for r in a)
-    for x, y in zip(a, b):
-        assert set(x) == set(y) and x["first_contact"] == y["first_contact"]
-        assert x["first_contact_step"] == y["first_contact_step"] and x["steps"] == y["steps"]
-        assert abs(x["contact_steps"] - y["contact_steps"]) <= 0.02 * x["contact_steps"] + 1
-        assert abs(x["max_penetration_mm"] - y["max_penetration_mm"]) < 0.05
-        assert abs(x["max_contact_force_n"] - y["max_contact_force_n"]) < 0.01 * x["max_contact_force_n"] + 0.1
-        assert abs(x["path_length_rad"] - y["path_length_rad"]) < 1e-2
-    assert cpu["collision_rate"] == warp["collision_rate"] and warp["physics"]["name"] == "warp"
-
-
-def test_the_clutter_env_on_warp_steps_its_worlds_as_the_cpu_env_steps_its_executors(clutter_small):
-    from torchrl.envs.utils import check_env_specs
-
-    from harness.envs import FrankaClutterEnv, PlannerModule
-
-    kw = dict(scenes=clutter_small, split="test", batch_size=(2,))
-    check_env_specs(FrankaClutterEnv(backend="warp", **kw), seed=0)
-    tds = [FrankaClutterEnv(backend=b, **kw).rollout(30, PlannerModule("goal", scenes=clutter_small),
-                                                     break_when_any_done=False) for b in ("mujoco", "warp")]
-    assert tds[0]["next", "q"].shape == tds[1]["next", "q"].shape == (2, 30, 7)
-    assert (tds[0]["next", "q"] - tds[1]["next", "q"]).abs().max() < 1e-3
-    assert torch.equal(tds[0]["next", "collision"], tds[1]["next", "collision"]) and tds[0]["next", "collision"].any()
-    assert torch.equal(tds[0]["next", "done"], tds[1]["next", "done"])
+    wp, _ = load()
+    if wp.get_cuda_device_count():
+        pytest.skip("this machine has a GPU")
+    r = subprocess.run([sys.executable, "-m", "harness.cli", "grasp-eval", str(mixed), "--out", str(tmp_path / "o"),
+                        "--backend", "warp"], capture_output=True, text=True)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "--warp-device cpu" in r.stderr
 
 
 def test_the_grasp_env_on_warp_gives_the_cpu_envs_verdicts(mixed):
