@@ -95,3 +95,22 @@ def test_a_world_that_blew_up_starts_its_next_episode_clean(clutter_small):
     ex.start_worlds(np.array([0]), episodes[:1])
     ex.advance(np.stack([ep.problem.q_start for ep in episodes]))
     assert ex.status == ["running", "running"]
+
+
+def test_an_episode_that_ends_in_contact_counts_its_end_state_in_its_last_step():
+    """As ``Executor.advance`` does: the last step reports its physics steps and the end state."""
+    from harness.arm.execute import ExecConfig, Executor
+    from harness.arm.scene import ArmModel
+    from harness.envs.clutter_env import builtin_episodes
+    from harness.warp.execute import BatchExecutor
+
+    ep = next(e for e in builtin_episodes() if (e.scene.scene_id, e.problem.index) == (1, 0))
+    arm, cfg = ArmModel.build(ep.scene), ExecConfig()
+    ex, bx = Executor(arm, cfg), BatchExecutor(arm, 1, cfg, warp=CPU)
+    ex.start(ep)
+    bx.start([ep])
+    while ex.status == "running" and bx.status[0] == "running":
+        cpu, warp = ex.advance(ep.problem.q_goal), bx.advance(ep.problem.q_goal[None])
+        assert (cpu.steps > 0) == bool(warp["collision"][0]) and abs(cpu.steps - warp["steps"][0]) <= 1
+    assert ex.status == bx.status[0] == "reached"
+    assert cpu.steps > cfg.physics_steps and warp["steps"][0] > cfg.physics_steps  # the end state counted too

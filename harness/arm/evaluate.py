@@ -117,10 +117,10 @@ def _warp_scene_rows(args) -> list[dict]:
                 got = ex.run([episodes[k] for k in chunk], _WORKER["planner"])
                 break
             except Overflow:  # run the chunk again, from its start, with more room
-                warp = warp.grow()
+                tried, warp = warp, warp.grow()
         else:
-            raise Overflow(f"scene {sid}: contacts or constraint rows past {warp.contacts_per_world} / "
-                           f"{warp.rows_per_world} per world even after growing the buffers")
+            raise Overflow(f"scene {sid}: contacts or constraint rows past {tried.contacts_per_world} / "
+                           f"{tried.rows_per_world} per world even after growing the buffers")
         for k, row in zip(chunk, got):
             row.update(index=f"{sid:04d}/{k:03d}", scene_id=sid, problem=k, family=episodes[k].problem.family)
             rows.append(row)

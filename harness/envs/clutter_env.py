@@ -87,6 +87,7 @@ class FrankaClutterEnv(EnvBase):
         if self.warp is not None and from_pixels:
             raise ValueError("FrankaClutterEnv: from_pixels needs backend='mujoco' (the Warp worlds are not rendered)")
         self._batches: dict[int, object] = {}  # scene id -> its Warp batch, one world per sub-environment
+        self._wmodels: dict[int, object] = {}
         self.episodes = (dataset_episodes(scenes, split, problems_per_scene) if scenes is not None
                          else builtin_episodes(seed=0))
         if not self.episodes:
@@ -195,7 +196,8 @@ class FrankaClutterEnv(EnvBase):
             self._last_pen[i], self._last_hit[i] = 0.0, False
         for sid, pairs in starts.items():  # one start per batch, whatever the number of worlds
             self._batches[sid].start_worlds(np.array([i for i, _ in pairs]), [ep for _, ep in pairs])
-        for sid in [s for s, b in self._batches.items() if not any(getattr(e, "batch", None) is b for e in self._execs)]:
+        used = {id(getattr(e, "batch", None)) for e in self._execs}
+        for sid in [s for s, b in self._batches.items() if id(b) not in used]:
             del self._batches[sid]  # no sub-environment is in that scene now: free its worlds
         return self._obs()
 
@@ -250,9 +252,13 @@ class FrankaClutterEnv(EnvBase):
     def _batch(self, episode: Episode):
         from harness.warp.execute import BatchExecutor
 
+        from harness.warp.sim import put_model
+
         sid = episode.scene.scene_id
         if sid not in self._batches:
-            b = BatchExecutor(self._arm(episode), self.n_envs, self.config, self.warp)
+            if sid not in self._wmodels:  # the scene's model on the device, kept for a return to it
+                self._wmodels[sid] = put_model(self._arm(episode).model, self.warp)
+            b = BatchExecutor(self._arm(episode), self.n_envs, self.config, self.warp, wmodel=self._wmodels[sid])
             b.start([episode] * self.n_envs)
             b.status = ["idle"] * self.n_envs
             b.targets = np.zeros((self.n_envs, 7))

@@ -165,17 +165,24 @@ class BatchExecutor:
             ended[w] = self.status[w] != "running"
         unstable = ended & np.array([s == "unstable" for s in self.status])
         self._end(unstable, final=False)  # first: the end effector where the last step left it
-        self._end(ended & ~unstable, final=True)
+        last = self._end(ended & ~unstable, final=True)
+        if last is not None:  # the end state's contacts belong to this step too, as on the CPU
+            w = np.flatnonzero(ended & ~unstable & (last["steps"] > 0))
+            step["depth_m"][w] = np.maximum(step["depth_m"][w], last["depth_m"][w])
+            step["force_n"][w] = np.maximum(step["force_n"][w], last["force_n"][w])
+            step["steps"][w] += 1
+            step["self_contact"][w] |= last["self_contact"][w]
         step["collision"] = live & (step["steps"] > 0)
         step["live"] = live
         return step
 
-    def _end(self, worlds: np.ndarray, final: bool) -> None:
+    def _end(self, worlds: np.ndarray, final: bool) -> dict[str, np.ndarray] | None:
         """``worlds`` ended: read their end effector; ``final`` (an episode that reached its goal or
-        ran out of steps): first a forward, and the contacts of that end state count once more."""
+        ran out of steps): first a forward, and the contacts of that end state count once more
+        (returned, per world)."""
         if not worlds.any():
-            return
-        arm = self.arm
+            return None
+        arm, last = self.arm, None
         if final:
             self.final.clear()
             self.sim.forward()
@@ -193,6 +200,7 @@ class BatchExecutor:
                 t["force_n"][w] = max(t["force_n"][w], last["force_n"][w])
                 t["steps"][w] += 1
                 t["self_contact"][w] |= last["self_contact"][w]
+        return last
 
     def result(self, w: int) -> dict:
         t = self.totals

@@ -215,9 +215,9 @@ def push_test_batch(scene: GraspScene, grasps: list[np.ndarray], protocol: PushP
             sim_rows, _ = _run(scene, p, plans, state, config, wmodel)
             break
         except Overflow:
-            config = config.grow()
+            tried, config = config, config.grow()
     else:
-        raise Overflow(f"contacts or constraint rows past {config.contacts_per_world} / {config.rows_per_world} "
+        raise Overflow(f"contacts or constraint rows past {tried.contacts_per_world} / {tried.rows_per_world} "
                        "per world even after growing the buffers")
     for i, sim_row in zip(live, sim_rows):
         rows[i].update(sim_row)

@@ -48,8 +48,9 @@ class Overflow(HarnessError, RuntimeError):
 
 @contextmanager
 def _no_cuda_driver_noise():
-    """Drop the lines Warp's native layer writes to stderr about a CUDA driver it cannot find
-    (on every machine without an NVIDIA GPU); ``WarpConfig.check`` says it in one line instead."""
+    """On a machine with no CUDA device, drop the lines Warp's native layer writes to stderr
+    about the driver it cannot find (``WarpConfig.check`` says it in one line instead); with a
+    GPU, every line is kept."""
     sys.stderr.flush()
     saved = os.dup(2)
     with tempfile.TemporaryFile() as f:
@@ -60,9 +61,21 @@ def _no_cuda_driver_noise():
             os.dup2(saved, 2)
             os.close(saved)
             f.seek(0)
-            for line in f.read().decode(errors="replace").splitlines():
-                if line.strip() and not line.startswith("Warp CUDA"):
-                    print(line, file=sys.stderr)
+            lines = [x for x in f.read().decode(errors="replace").splitlines() if x.strip()]
+            if _initialised or sys.modules.get("warp") is not None:
+                import warp
+
+                try:
+                    no_gpu = warp.get_cuda_device_count() == 0
+                except Exception:  # noqa: BLE001 - Warp itself failed to start: keep every line
+                    no_gpu = False
+                if no_gpu:
+                    lines = [x for x in lines if not x.startswith("Warp CUDA")]
+            for line in lines:
+                print(line, file=sys.stderr)
+
+
+_initialised = False
 
 
 def load():
@@ -74,8 +87,11 @@ def load():
         import mujoco_warp
     except ImportError as e:
         raise WarpMissing(f"--backend warp needs MuJoCo Warp ({e.name} is not installed): {INSTALL}") from None
-    with _no_cuda_driver_noise():
-        warp.init()
+    global _initialised
+    if not _initialised:
+        with _no_cuda_driver_noise():
+            warp.init()
+        _initialised = True
     return warp, mujoco_warp
 
 
@@ -106,9 +122,9 @@ class WarpConfig:
             with _no_cuda_driver_noise():
                 return str(wp.get_device(self.device))
         except (RuntimeError, ValueError) as e:
+            no_gpu = self.device.startswith("cuda") and wp.get_cuda_device_count() == 0
             raise WarpUnsupported(f"--warp-device {self.device}: {' '.join(str(e).split())}"
-                                  + (" (no NVIDIA GPU here; --warp-device cpu runs slowly)"
-                                     if self.device.startswith("cuda") else "")) from None
+                                  + (" (no NVIDIA GPU here; --warp-device cpu runs slowly)" if no_gpu else "")) from None
 
     def to_dict(self) -> dict:
         _, mjw = load()
