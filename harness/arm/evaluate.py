@@ -98,8 +98,7 @@ def _scene_task(args) -> list[dict]:
 def _warp_scene_rows(args) -> list[dict]:
     """The chosen problems of one scene as the worlds of MuJoCo Warp batches (``harness.warp``)."""
     from harness.warp.execute import BatchExecutor
-    from harness.warp.push_test import GROW as _GROW
-    from harness.warp.sim import Overflow, WarpConfig, put_model
+    from harness.warp.sim import WarpConfig, put_model, with_room
 
     root, sid, ks, spec, cfg, warp = args
     warp = WarpConfig(**warp)
@@ -111,16 +110,8 @@ def _warp_scene_rows(args) -> list[dict]:
     rows = []
     for j in range(0, len(ks), warp.worlds):
         chunk = ks[j:j + warp.worlds]
-        for _ in range(_GROW + 1):
-            try:
-                ex = BatchExecutor(arm, len(chunk), ExecConfig(**cfg), warp, wmodel=wmodel)
-                got = ex.run([episodes[k] for k in chunk], _WORKER["planner"])
-                break
-            except Overflow:  # run the chunk again, from its start, with more room
-                tried, warp = warp, warp.grow()
-        else:
-            raise Overflow(f"scene {sid}: contacts or constraint rows past {tried.contacts_per_world} / "
-                           f"{tried.rows_per_world} per world even after growing the buffers")
+        got, warp = with_room(warp, lambda c: BatchExecutor(arm, len(chunk), ExecConfig(**cfg), c, wmodel=wmodel)
+                              .run([episodes[k] for k in chunk], _WORKER["planner"]))
         for k, row in zip(chunk, got):
             row.update(index=f"{sid:04d}/{k:03d}", scene_id=sid, problem=k, family=episodes[k].problem.family)
             rows.append(row)
@@ -217,42 +208,38 @@ def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Pa
         todo = [t for t in tasks if f"{t[1]:04d}/{t[2]:03d}" not in store]
         with tqdm(total=len(tasks), initial=len(tasks) - len(todo), desc=f"plan-eval {planner}", unit="episode",
                   disable=not progress, file=sys.stderr) as bar:
+            # A scene of a per-scene-seeded planner is replanned whole, from its seed, so a resumed
+            # run's rows equal an uninterrupted run's; rows already stored are kept.
+            unfinished = {t[1] for t in todo}
+            groups: dict[int, list[int]] = {}
+            for t in (tasks if per_scene_seed else todo):
+                if t[1] in unfinished:
+                    groups.setdefault(t[1], []).append(t[2])
+
+            def keep(rows_of_scene: list[dict]) -> None:
+                new = [r for r in rows_of_scene if r["index"] not in store]
+                for r in new:
+                    store.append(r)
+                bar.update(len(new))
+
             if warp is not None and todo:
-                # One scene at a time, its problems as worlds; a scene of a per-scene-seeded
-                # planner is replanned whole in a fresh process, as on the CPU.
+                # One scene at a time, its problems as worlds (a seeded planner's in a fresh process).
                 from dataclasses import asdict
 
-                groups: dict[int, list[int]] = {}
-                for t in (tasks if per_scene_seed else todo):
-                    if not per_scene_seed or t[1] in {u[1] for u in todo}:
-                        groups.setdefault(t[1], []).append(t[2])
-                for sid, ks in groups.items():
-                    job = (str(root), sid, ks, spec, config.to_dict(), asdict(warp))
-                    if per_scene_seed:
-                        with worker_pool(1, maxtasksperchild=1, preload=["harness.arm.evaluate"]) as pool:
-                            rows_of_scene = next(pool.imap_unordered(_warp_scene_task, [job]))
-                    else:
-                        rows_of_scene = _warp_scene_rows(job)
-                    new = [r for r in rows_of_scene if r["index"] not in store]
-                    for r in new:
-                        store.append(r)
-                    bar.update(len(new))
+                jobs = [(str(root), sid, ks, spec, config.to_dict(), asdict(warp)) for sid, ks in groups.items()]
+                if per_scene_seed:
+                    with worker_pool(1, maxtasksperchild=1, preload=["harness.arm.evaluate"]) as pool:
+                        for rows_of_scene in pool.imap_unordered(_warp_scene_task, jobs):
+                            keep(rows_of_scene)
+                else:
+                    for job in jobs:
+                        keep(_warp_scene_rows(job))
             elif per_scene_seed and todo:
-                # A scene is replanned whole, from its seed, so a resumed run's rows equal an
-                # uninterrupted run's; rows already stored are kept.
-                unfinished = {t[1] for t in todo}
-                groups: dict[int, list[int]] = {}
-                for t in tasks:
-                    if t[1] in unfinished:
-                        groups.setdefault(t[1], []).append(t[2])
                 scene_tasks = [(str(root), sid, ks, spec, config.to_dict()) for sid, ks in groups.items()]
                 with worker_pool(max(1, workers), maxtasksperchild=1, preload=["harness.arm.evaluate"],
                                  backend=backend) as pool:
                     for rows_of_scene in pool.imap_unordered(_scene_task, scene_tasks):
-                        new = [r for r in rows_of_scene if r["index"] not in store]
-                        for r in new:
-                            store.append(r)
-                        bar.update(len(new))
+                        keep(rows_of_scene)
             elif backend.is_local and workers <= 1:
                 results = map(_episode_task, todo)
                 for r in results:

@@ -121,6 +121,7 @@ class FrankaClutterEnv(EnvBase):
         self._eps: list[Episode | None] = [None] * n
         self._last_pen = np.zeros(n)
         self._last_hit = np.zeros(n, bool)
+        self._targets = np.zeros((n, 7))  # on Warp: this step's target of each sub-environment
         self._set_seed(seed)
 
     @property
@@ -222,13 +223,13 @@ class FrankaClutterEnv(EnvBase):
                 ex.invalidate(f"action of env {i}: {e}")
                 continue
             if self.warp is not None:
-                ex.batch.targets[i] = target  # stepped below, with the rest of its scene's worlds
+                self._targets[i] = target  # stepped below, with the rest of its scene's worlds
                 continue
             got = ex.advance(target)
             self._last_pen[i], self._last_hit[i] = got.depth_m, got.steps > 0
         for batch in self._batches.values():
             if batch.running().any():
-                got = batch.advance(batch.targets)
+                got = batch.advance(self._targets)  # each batch reads the rows of its running worlds
                 for i in np.flatnonzero(got["live"]):  # world i of this batch is sub-environment i's
                     self._last_pen[i], self._last_hit[i] = got["depth_m"][i], bool(got["collision"][i])
         out = self._obs()
@@ -258,11 +259,8 @@ class FrankaClutterEnv(EnvBase):
         if sid not in self._batches:
             if sid not in self._wmodels:  # the scene's model on the device, kept for a return to it
                 self._wmodels[sid] = put_model(self._arm(episode).model, self.warp)
-            b = BatchExecutor(self._arm(episode), self.n_envs, self.config, self.warp, wmodel=self._wmodels[sid])
-            b.start([episode] * self.n_envs)
-            b.status = ["idle"] * self.n_envs
-            b.targets = np.zeros((self.n_envs, 7))
-            self._batches[sid] = b
+            self._batches[sid] = BatchExecutor(self._arm(episode), self.n_envs, self.config, self.warp,
+                                               wmodel=self._wmodels[sid])
         return self._batches[sid]
 
 

@@ -65,7 +65,7 @@ class GraspEnv(EnvBase):
                  camera: str = "corner", seed: int | None = 0, device="cpu", backend: str = "mujoco"):
         super().__init__(batch_size=torch.Size(batch_size), device=device)
         self.warp = warp_config(backend, self.device)
-        self._wmodels: dict[str, object] = {}
+        self._scorer = None  # on Warp: a harness.warp.push_test.BatchScorer, made at the first step
         self.episode_objects = list(object_names(objects)) if isinstance(objects, str) else list(objects)
         if not self.episode_objects:
             raise ValueError("GraspEnv needs at least one object")
@@ -179,9 +179,7 @@ class GraspEnv(EnvBase):
         """The rows of a step's grasps: one at a time, or on Warp each object's together."""
         if self.warp is None:
             return [self.score(name, qi) for name, qi in zip(objects, q)]
-        from harness.grasp.physics import protocol_model
-        from harness.warp.push_test import push_test_batch
-        from harness.warp.sim import put_model
+        from harness.warp.push_test import BatchScorer
 
         rows: list[dict | None] = [None] * len(objects)
         todo: dict[str, list[int]] = {}
@@ -191,12 +189,11 @@ class GraspEnv(EnvBase):
                 rows[i] = {"status": "invalid", "error": err, "penetration_mm": None, "displacement_mm": {}}
             else:
                 todo.setdefault(name, []).append(i)
+        if self._scorer is None:
+            self._scorer = BatchScorer(self.protocol, self.warp)
         for name, idx in todo.items():
             scene, _ = scene_for(self.hand, name, 1.0)
-            if name not in self._wmodels:  # the protocol model on the device, once per object
-                self._wmodels[name] = put_model(protocol_model(scene, self.protocol)[0], self.warp)
-            got, self.warp = push_test_batch(scene, [q[i] for i in idx], self.protocol, self.warp,
-                                             wmodel=self._wmodels[name])
+            got = [row for batch in self._scorer.batches(scene, [q[i] for i in idx]) for row in batch]
             for i, row in zip(idx, got):
                 rows[i] = row
         return rows

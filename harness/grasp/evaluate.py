@@ -70,10 +70,9 @@ def _warp_rows(todo: list[tuple], hand: HandSpec, protocol: PushProtocol, warp: 
     """The rows of ``todo`` (sorted by object), each object's as batches of ``warp.worlds`` worlds."""
     from itertools import groupby
 
-    from harness.grasp.physics import protocol_model
-    from harness.warp.push_test import push_test_batch
-    from harness.warp.sim import put_model
+    from harness.warp.push_test import BatchScorer
 
+    scorer = BatchScorer(protocol, warp)
     for (obj_ref, scale), group in groupby(todo, key=lambda t: (t[2], t[3])):
         group = list(group)
         try:
@@ -83,13 +82,12 @@ def _warp_rows(todo: list[tuple], hand: HandSpec, protocol: PushProtocol, warp: 
                 yield {"index": t[0], "status": "invalid", "penetration_mm": None, "displacement_mm": {},
                        "error": f"object {obj_ref!r} cannot be simulated: {type(e).__name__}: {e}"}
             continue
-        wmodel = put_model(protocol_model(scene, protocol)[0], warp)
-        for k in range(0, len(group), warp.worlds):
-            batch = group[k:k + warp.worlds]
-            rows, warp = push_test_batch(scene, [np.asarray(t[4]) for t in batch], protocol, warp, wmodel=wmodel)
-            for t, row in zip(batch, rows):
+        done = 0
+        for rows in scorer.batches(scene, [np.asarray(t[4]) for t in group]):
+            for t, row in zip(group[done:], rows):
                 row["index"] = t[0]
                 yield row
+            done += len(rows)
 
 
 DEFAULT_STATS = Path(__file__).resolve().parent.parent / "data"

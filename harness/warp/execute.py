@@ -40,14 +40,7 @@ class BatchExecutor:
         self.contacts = ContactReducer(self.sim, arm.is_arm_geom, arm.is_world_geom)
         self.final = ContactReducer(self.sim, arm.is_arm_geom, arm.is_world_geom)
         self._lo, self._hi = arm.limits[:, 0] - config.limit_tol, arm.limits[:, 1] + config.limit_tol
-
-    # -- the episodes, all worlds at once (the TorchRL env drives these directly) --
-
-    def start(self, episodes: list[Episode]) -> None:
-        """Every world at the start of its episode (``episodes[w]``)."""
-        if len(episodes) != self.n:
-            raise ValueError(f"a batch of {self.n} worlds runs {self.n} episodes, not {len(episodes)}")
-        n, H = self.n, self.config.history
+        H = config.history  # every world idle until started
         self.episodes: list[Episode | None] = [None] * n
         self.q, self.history = np.zeros((n, 7)), np.zeros((n, H, 7))
         self.path_len, self.think = np.zeros(n), np.zeros(n)
@@ -59,8 +52,15 @@ class BatchExecutor:
         self.totals = {"depth_m": np.zeros(n), "force_n": np.zeros(n), "steps": np.zeros(n, int),
                        "self_contact": np.zeros(n, bool)}
         self.ee = np.full((n, 3), np.nan)
-        self.ctrl = np.zeros((n, self.arm.model.nu))
-        self.start_worlds(np.arange(n), episodes)
+        self.ctrl = np.zeros((n, arm.model.nu))
+
+    # -- the episodes, all worlds at once (the TorchRL env drives these directly) --
+
+    def start(self, episodes: list[Episode]) -> None:
+        """Every world at the start of its episode (``episodes[w]``)."""
+        if len(episodes) != self.n:
+            raise ValueError(f"a batch of {self.n} worlds runs {self.n} episodes, not {len(episodes)}")
+        self.start_worlds(np.arange(self.n), episodes)
 
     def start_worlds(self, worlds: np.ndarray, episodes: list[Episode]) -> None:
         """Worlds ``worlds`` at the start of ``episodes`` (one each); the other worlds go on as they were."""

@@ -24,9 +24,7 @@ from harness.grasp.physics import protocol_model
 from harness.grasp.protocol import PushProtocol
 from harness.grasp.push_test import direction_vector, start_test, verdict
 from harness.sim.scene import GraspScene
-from harness.warp.sim import BatchSim, Overflow, WarpConfig, put_model
-
-GROW = 4  # times a batch is run again with doubled buffers before giving up
+from harness.warp.sim import BatchSim, WarpConfig, put_model, with_room
 
 
 
@@ -135,7 +133,7 @@ class _Batch:
 
 
 def _run(scene: GraspScene, protocol: PushProtocol, plans: list, start: dict[str, np.ndarray],
-         config: WarpConfig, wmodel) -> tuple[list[dict], list[str | None]]:
+         config: WarpConfig, wmodel) -> list[dict]:
     """The simulated part of each world's test: its settle, pushes and verdict fields."""
     p = protocol
     m, _ = protocol_model(scene, p)
@@ -164,7 +162,7 @@ def _run(scene: GraspScene, protocol: PushProtocol, plans: list, start: dict[str
     mass = scene.object_mass_in(m)
     for direction in p.directions:
         if p.reset_between:
-            sim.set_state(held | {"qpos": np.where(run.alive[:, None], held["qpos"], start["qpos"]),
+            sim.set(**held | {"qpos": np.where(run.alive[:, None], held["qpos"], start["qpos"]),
                                   "qvel": np.where(run.alive[:, None], held["qvel"], 0.0)})
         alive = run.alive.copy()
         ref = initial if p.reference == "initial" else run.pose()
@@ -182,7 +180,7 @@ def _run(scene: GraspScene, protocol: PushProtocol, plans: list, start: dict[str
             row.update(status=verdict(p, disp[w], rot[w], float(settle_d[w]) * 1000, float(settle_r[w])),
                        displacement_mm=disp[w], rotation_deg=rot[w], error=None)
         out.append(row)
-    return out, run.error
+    return out
 
 
 def push_test_batch(scene: GraspScene, grasps: list[np.ndarray], protocol: PushProtocol,
@@ -210,15 +208,26 @@ def push_test_batch(scene: GraspScene, grasps: list[np.ndarray], protocol: PushP
         return rows, config
     state = {k: np.stack(v) for k, v in start.items()}
     wmodel = put_model(m, config) if wmodel is None else wmodel
-    for _ in range(GROW + 1):
-        try:
-            sim_rows, _ = _run(scene, p, plans, state, config, wmodel)
-            break
-        except Overflow:
-            tried, config = config, config.grow()
-    else:
-        raise Overflow(f"contacts or constraint rows past {tried.contacts_per_world} / {tried.rows_per_world} "
-                       "per world even after growing the buffers")
+    sim_rows, config = with_room(config, lambda c: _run(scene, p, plans, state, c, wmodel))
     for i, sim_row in zip(live, sim_rows):
         rows[i].update(sim_row)
     return rows, config
+
+
+class BatchScorer:
+    """``push_test_batch`` over any scene's grasps in batches of at most ``config.worlds``: each
+    scene's protocol model goes on the device once, and buffers grown for one batch stay grown."""
+
+    def __init__(self, protocol: PushProtocol, config: WarpConfig):
+        self.protocol, self.config = protocol, config
+        self._models: dict[int, tuple[GraspScene, object]] = {}  # id(scene) -> (scene, its device model)
+
+    def batches(self, scene: GraspScene, grasps: list[np.ndarray]):
+        """The rows of ``grasps``, in order, one list per batch as each finishes."""
+        if id(scene) not in self._models:
+            self._models[id(scene)] = (scene, put_model(protocol_model(scene, self.protocol)[0], self.config))
+        wmodel = self._models[id(scene)][1]
+        for k in range(0, len(grasps), self.config.worlds):
+            rows, self.config = push_test_batch(scene, grasps[k:k + self.config.worlds], self.protocol, self.config,
+                                                wmodel=wmodel)
+            yield rows

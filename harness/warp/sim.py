@@ -10,7 +10,7 @@ Every world shares the model (its options, masses, gains); each has its own stat
 mocap poses and applied forces. Contacts and constraint rows live in buffers sized when the
 data is made: ``contacts_per_world`` and ``rows_per_world``. A step that needs more sets a
 capacity bit of ``mjw.Data.overflow`` and drops what did not fit, so ``step`` raises
-``Overflow`` and the caller runs the batch again with ``grow()``-n buffers. A world whose
+``Overflow`` and ``with_room`` runs the batch again with ``grow()``-n buffers. A world whose
 acceleration turned non-finite or huge (MuJoCo's ``mjWARN_BADQACC``) is reported by
 ``bad_qacc()``. The model runs with ``opt.deterministic = ALL`` (stable contact order,
 canonical rows, order-invariant reductions), so the same inputs give the same rows.
@@ -127,10 +127,25 @@ class WarpConfig:
                                   + (" (no NVIDIA GPU here; --warp-device cpu runs slowly)" if no_gpu else "")) from None
 
     def to_dict(self) -> dict:
-        _, mjw = load()
+        load()
         from importlib.metadata import version
 
         return {"name": "warp", "device": self.device, "mujoco_warp": version("mujoco-warp")}
+
+
+GROW = 4  # times a batch is run again with twice the room before giving up
+
+
+def with_room(config: WarpConfig, attempt):
+    """``attempt(config)``, run again from its start with twice the buffers while it overflows
+    (up to ``GROW`` times); returns its result and the config that was enough."""
+    for _ in range(GROW + 1):
+        try:
+            return attempt(config), config
+        except Overflow:
+            tried, config = config, config.grow()
+    raise Overflow(f"contacts or constraint rows past {tried.contacts_per_world} / {tried.rows_per_world} "
+                   "per world even after growing the buffers")
 
 
 _CAPACITY = ("NEFC", "NJMAX_NNZ", "BROADPHASE", "NARROWPHASE", "CCD", "EPA_HORIZON")
@@ -173,9 +188,6 @@ class BatchSim:
         if forward:
             self.forward()
 
-    def set_state(self, state: dict[str, np.ndarray]) -> None:
-        self.set(**state)
-
     def forward(self) -> None:
         with self.wp.ScopedDevice(self.device):
             self.mjw.forward(self.wm, self.wd)
@@ -185,7 +197,7 @@ class BatchSim:
         return [getattr(self.wd, name).numpy().astype(float) for name in names]
 
     def state(self) -> dict[str, np.ndarray]:
-        """What a step reads (MuJoCo's ``mjSTATE_INTEGRATION``): a copy to ``set_state`` back."""
+        """What a step reads (MuJoCo's ``mjSTATE_INTEGRATION``): a copy to ``set`` back."""
         names = ("qpos", "qvel", "act", "qacc_warmstart", "ctrl", "mocap_pos", "mocap_quat", "xfrc_applied",
                  "time")
         return dict(zip(names, self.get(*names)))
