@@ -67,6 +67,7 @@ nav:
       - Objects and splits: objects.md
       - The data engine: data-engine.md
   - The clutter benchmark: clutter.md
+  - The navigation benchmark: navigation.md
   - Models and training: models.md
   - Results: results.md
   - Speed and Ray: speed.md
@@ -81,6 +82,7 @@ nav:
       - harness.registry: reference/registry.md
       - The grasp benchmark: reference/grasp.md
       - The clutter benchmark: reference/arm.md
+      - The navigation benchmark: reference/nav.md
       - Environments: reference/envs.md
       - The Warp backend: reference/warp.md
       - Hands and objects: reference/sim.md

@@ -17,6 +17,9 @@ Everything here is stable; the rest of ``harness`` is internal and may change.
     clutter datasets   scene_ids, load_scene, load_problems, load_trajectories, DatasetError
                        (the scenes, problems and expert paths clutter-make writes)
     planning           ExecConfig (execution settings: history length, success tolerance)
+    navigation         nav_scene_ids, load_nav_scene, load_nav_problems, load_nav_paths, NavDatasetError
+                       (the scenes, problems and expert paths nav-make writes), NavConfig,
+                       ROBOT_RADIUS_M, MAX_STEP_M
     generators         write_grasps (any generator -> a grasp file; the contract in
                        harness.grasp.generators)
     plug-ins           registry (planners and generators by name: entry points, module:factory)
@@ -33,6 +36,14 @@ from harness.grasp.evaluate import evaluate_file
 from harness.grasp.generators import write_grasps
 from harness.grasp.protocol import get_protocol
 from harness.handmodel import HandDescription, hand_description
+from harness.nav.dataset import NavDatasetError
+from harness.nav.dataset import load_paths as load_nav_paths
+from harness.nav.dataset import load_problems as load_nav_problems
+from harness.nav.dataset import load_scene as load_nav_scene
+from harness.nav.dataset import scene_ids as nav_scene_ids
+from harness.nav.execute import NavConfig
+from harness.nav.expert import MAX_STEP_M
+from harness.nav.scene import ROBOT_RADIUS_M
 from harness.sim.objects import ObjectAsset, Part, expand_object_refs, object_names, resolve_object
 from harness.sim.transforms import quat_to_matrix
 
@@ -40,4 +51,5 @@ __all__ = ["ARM_OBS_KEYS", "GRASP_OBS_KEYS", "GraspFile", "InputError", "load_gr
            "evaluate_file", "get_protocol", "HandDescription", "hand_description", "ObjectAsset", "Part",
            "expand_object_refs", "object_names", "resolve_object", "quat_to_matrix", "ArmDescription",
            "arm_description", "DatasetError", "load_problems", "load_scene", "load_trajectories", "scene_ids",
-           "ExecConfig", "write_grasps", "registry", "HarnessError"]
+           "ExecConfig", "write_grasps", "registry", "HarnessError", "NavDatasetError", "load_nav_paths",
+           "load_nav_problems", "load_nav_scene", "nav_scene_ids", "NavConfig", "MAX_STEP_M", "ROBOT_RADIUS_M"]

@@ -237,6 +237,45 @@ def cmd_plan_eval(args) -> int:
     return 0
 
 
+def cmd_nav_make(args) -> int:
+    backend = _backend(args)
+    from harness.nav.dataset import make_dataset
+
+    report = make_dataset(args.out, n_scenes=args.n_scenes, seed=args.seed, n_test=args.n_test,
+                          trajectories_per_scene=args.trajectories_per_scene, workers=args.workers,
+                          progress=not args.quiet, backend=backend)
+    print(json.dumps(report, indent=2))
+    return 0
+
+
+def cmd_nav_eval(args) -> int:
+    backend = _backend(args)
+    import dataclasses
+    from pathlib import Path
+
+    from harness.nav.evaluate import evaluate_nav
+    from harness.nav.execute import NavConfig
+
+    params = _params(args.param)
+    exec_keys = {f.name for f in dataclasses.fields(NavConfig)}
+    options = {k: v for k, v in params.items() if k not in exec_keys}
+    if args.checkpoint is not None:
+        options["checkpoint"] = str(Path(args.checkpoint).resolve())
+    try:
+        config = dataclasses.replace(NavConfig(), **{k: v for k, v in params.items() if k in exec_keys})
+    except TypeError as e:
+        raise InputError(f"bad --param: {e}") from None
+    s = evaluate_nav(args.planner, args.scenes, args.split, args.out, config=config, workers=args.workers,
+                     problems_per_scene=args.problems_per_scene, progress=not args.quiet, planner_options=options,
+                     max_scenes=args.max_scenes, backend=backend)
+    keys = ("n_problems", "n_invalid", "n_unstable", "success_rate", "reach_rate", "spl", "mean_steps",
+            "collision_rate", "max_penetration_mm", "mean_path_length_m", "mean_expert_length_m",
+            "planning_time_ms_per_step")
+    print(json.dumps({k: s[k] for k in keys}, indent=2))
+    print(f"wrote {args.out}/episodes.jsonl and {args.out}/summary.json", file=sys.stderr)
+    return 0
+
+
 def _int_list(text: str) -> list[int]:
     try:
         return [int(x) for x in text.split(",") if x.strip()]
@@ -257,15 +296,24 @@ def cmd_render(args) -> int:
             path = render_grasps(args.grasps, _int_list(args.rows), args.out, _protocol(args), hand=args.hand,
                                  view=args.camera)
         else:
-            from harness.video import render_plans
+            from harness.video import render_nav, render_plans
 
             if not args.scenes:
-                raise InputError("render plans needs --scenes DIR")
+                raise InputError(f"render {args.what} needs --scenes DIR")
             try:
                 probs = [tuple(int(x) for x in p.split("/")) for p in args.problems.split(",")]
             except ValueError:
                 raise InputError(f"--problems {args.problems!r}: expected SCENE/PROBLEM[,...], e.g. 3/0,7/2") from None
-            path = render_plans(args.scenes, probs, args.planner, args.out, view=args.camera)
+            nav_view = {"corner": "top", "top": "top", "perspective": "perspective"}
+            if args.what == "nav":
+                if args.camera not in nav_view:
+                    raise InputError(f"render nav: --camera {args.camera} is an arm view; use top or perspective")
+                path = render_nav(args.scenes, probs, args.planner, args.out, view=nav_view[args.camera])
+            else:
+                if args.camera == "perspective":
+                    raise InputError("render plans: --camera perspective is a navigation view; use front, side, "
+                                     "top or corner")
+                path = render_plans(args.scenes, probs, args.planner, args.out, view=args.camera)
     except RenderError as e:
         raise InputError(str(e)) from None
     print(f"wrote {path}")
@@ -308,10 +356,10 @@ def cmd_plugins(args) -> int:
 
     for kind in registry.GROUPS:
         for name, e in registry.registered(kind).items():
-            print(f"{kind:9s} {name:24s} {e.target:48s} {e.origin}")
+            print(f"{kind:11s} {name:24s} {e.target:48s} {e.origin}")
         for name, regs in registry.clashes(kind).items():
             for e in regs:
-                print(f"{kind:9s} {name:24s} {e.target:48s} {e.origin}  (registered twice: name it by module:factory)")
+                print(f"{kind:11s} {name:24s} {e.target:48s} {e.origin}  (registered twice: name it by module:factory)")
     return 0
 
 
@@ -501,16 +549,57 @@ def build_parser() -> argparse.ArgumentParser:
     backend_args(pe, warp=True)
     pe.set_defaults(fn=cmd_plan_eval)
 
-    r = sub.add_parser("render", help="off-screen video of push tests or plan executions (MP4 or GIF)",
-                       description="Render the push test of chosen grasp rows, or the closed-loop execution of chosen problems, to an MP4 or GIF (needs libosmesa6, or EGL).")
-    r.add_argument("what", choices=["grasps", "plans"], help="push tests of a grasp file, or plan executions")
+    nm = sub.add_parser("nav-make", help="navigation dataset: furnished floor plans, occupancy grids, expert paths",
+                        description="Make seeded furnished floor plans of one to four rooms (walls, doorways, beds, "
+                        "sofas, shelves, tables, chairs, clutter) for a cylinder robot of radius 0.08 m: MJCF, a "
+                        "32,768-point cloud, an occupancy grid with the robot-radius inflation, and shortest-path "
+                        "expert trajectories refined to 0.08 m steps, with a train/test split. The same seed gives "
+                        "the same files; a killed run resumes.")
+    nm.add_argument("--n-scenes", type=int, default=61, help="number of scenes (the paper: 61)")
+    nm.add_argument("--n-test", type=int, default=15, help="scenes in the test split (the paper: 15)")
+    nm.add_argument("--seed", type=int, default=0, help="scene i of seed s is the same on every machine")
+    nm.add_argument("--trajectories-per-scene", type=int, default=100, help="expert trajectories per scene")
+    nm.add_argument("--out", required=True, help="dataset directory (reruns resume)")
+    nm.add_argument("--workers", type=int, default=1, help="parallel worker processes")
+    nm.add_argument("--quiet", action="store_true", help="no progress bar")
+    backend_args(nm)
+    nm.set_defaults(fn=cmd_nav_make)
+
+    ne = sub.add_parser("nav-eval", help="score a navigation planner by closed-loop execution",
+                        description="Run a navigation planner (a registered name or module:factory) on every "
+                        "problem of a split in closed loop, and write one row per problem and a summary: success "
+                        "(within 0.1 m of the target in 150 steps, no contact), reach rate, SPL, collisions, steps, "
+                        "path length, planning time. Reruns resume.")
+    ne.add_argument("--planner", required=True,
+                    help="a registered navigation planner (l2, astar, replay, diffusion, bc; `harness plugins` "
+                         "lists them all, kind nav_planner) or module:factory")
+    ne.add_argument("--checkpoint", default=None, help="a learned planner: a checkpoint other than the shipped one")
+    ne.add_argument("--scenes", required=True, help="dataset directory from nav-make")
+    ne.add_argument("--split", default="test", help="train, test or all")
+    ne.add_argument("--out", required=True, help="results directory (reruns resume)")
+    ne.add_argument("--problems-per-scene", type=int, default=None, help="first N problems of each scene")
+    ne.add_argument("--max-scenes", type=int, default=None, help="first N scenes of the split only")
+    ne.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
+                    help="an execution parameter (e.g. max_steps=150) or the planner's (e.g. fixed_frames=15); "
+                         "repeatable")
+    ne.add_argument("--workers", type=int, default=1, help="parallel worker processes")
+    ne.add_argument("--quiet", action="store_true", help="no progress bar")
+    backend_args(ne)
+    ne.set_defaults(fn=cmd_nav_eval)
+
+    r = sub.add_parser("render", help="off-screen video of push tests, plan executions or navigation (MP4 or GIF)",
+                       description="Render the push test of chosen grasp rows, or the closed-loop execution of chosen arm or navigation problems, to an MP4 or GIF (needs libosmesa6, or EGL).")
+    r.add_argument("what", choices=["grasps", "plans", "nav"],
+                   help="push tests of a grasp file, arm plan executions (clutter-make data) or navigation "
+                        "episodes (nav-make data)")
     r.add_argument("grasps", nargs="?", default=None, help="grasps: the grasp file")
     r.add_argument("--rows", default="0", help="grasps: comma-separated row indices")
     r.add_argument("--hand", choices=["shadow", "panda-gripper"], default=None, help="grasps: the hand (default: the file's)")
-    r.add_argument("--scenes", default=None, help="plans: dataset directory")
-    r.add_argument("--problems", default="0/0", help="plans: SCENE/PROBLEM[,...]")
-    r.add_argument("--planner", default="l2", help="plans: a registered planner or module:factory")
-    r.add_argument("--camera", default="corner", choices=["front", "side", "top", "corner"], help="view point")
+    r.add_argument("--scenes", default=None, help="plans, nav: dataset directory")
+    r.add_argument("--problems", default="0/0", help="plans, nav: SCENE/PROBLEM[,...]")
+    r.add_argument("--planner", default="l2", help="plans, nav: a registered planner (of the task's kind) or module:factory")
+    r.add_argument("--camera", default="corner", choices=["front", "side", "top", "corner", "perspective"],
+                   help="view point (nav: top, the default, or perspective)")
     r.add_argument("--out", required=True, help="video file, .mp4 or .gif")
     protocol_args(r)
     r.set_defaults(fn=cmd_render)

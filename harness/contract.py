@@ -22,6 +22,9 @@ TensorDict keys (``harness.envs``; batch dims first; a policy reads these and wr
                              [position | quaternion w x y z], history (H, 7), step (1,) int64,
                              scene_id, problem_id
                       writes action (7,) float64, the next joint target, inside the limits
+    NavEnv            reads  cloud (32768, 3) float32, position (2,), target (2,), history (H, 2),
+                             step (1,) int64, scene_id, problem_id
+                      writes action (2,) float64, the next waypoint, at most 0.08 m away
 
 Results directory
     ``grasps.jsonl``  one row per grasp, keyed by ``index``; rows are appended as
@@ -46,6 +49,7 @@ from harness.sim.transforms import rot6d_error
 
 GRASP_OBS_KEYS = ("cloud", "object_id", "episode", "hand", "object")
 ARM_OBS_KEYS = ("cloud", "q", "q_goal", "goal_pose", "history", "step")
+NAV_OBS_KEYS = ("cloud", "position", "target", "history", "step")
 ROT6D_TOL = 1e-3
 LIMIT_TOL = 1e-6
 

@@ -2,9 +2,10 @@
 
 A name resolves, in this order, to a factory:
 
-    built in        harness's own references: the planners l2, goal, ompl, replay and the
-                    copy generator (``BUILTIN``)
-    entry points    the groups ``harness.planners`` and ``harness.generators`` of every
+    built in        harness's own references: the arm planners l2, goal, ompl, replay, the
+                    copy generator and the navigation planners l2, astar, replay (``BUILTIN``)
+    entry points    the groups ``harness.planners``, ``harness.generators`` and
+                    ``harness.nav_planners`` of every
                     installed distribution; this project's learned models are registered in
                     its ``pyproject.toml`` like anyone else's
     module:factory  any importable callable, for code that is not installed
@@ -16,6 +17,8 @@ plain object; harness wraps it where it needs more (a TorchRL module, a worker p
                 or a TensorDict module that honours the arm contract (``harness.contract``)
     generator   ``hand`` (str), ``source`` (dict) and generate(obj, n, seed, scale) -> (n, 9 + J)
                 grasp vectors (``harness.grasp.generators``)
+    nav_planner reset(episode) and act(obs) -> (2,) waypoint (``harness.nav.execute``), or a
+                TensorDict module that honours the navigation contract
 
 An unknown name fails in one line that lists the known ones. A name registered twice (by two
 distributions, or by a distribution and harness's built-ins) fails until one of them is named by
@@ -32,11 +35,13 @@ from importlib import metadata
 
 from harness.errors import HarnessError, one_line
 
-GROUPS = {"planner": "harness.planners", "generator": "harness.generators"}
+GROUPS = {"planner": "harness.planners", "generator": "harness.generators", "nav_planner": "harness.nav_planners"}
 BUILTIN = {
     "planner": {"l2": "harness.arm.planners:L2Planner", "goal": "harness.arm.planners:GoalPlanner",
                 "ompl": "harness.arm.planners:OMPLPlanner", "replay": "harness.arm.planners:ReplayPlanner"},
     "generator": {"copy": "harness.grasp.copy:CopyGenerator"},
+    "nav_planner": {"l2": "harness.nav.planners:L2NavPlanner", "astar": "harness.nav.planners:AStarNavPlanner",
+                    "replay": "harness.nav.planners:ReplayNavPlanner"},
 }
 ORIGIN_BUILTIN = "harness (built in)"
 
@@ -70,7 +75,7 @@ class Entry:
 
 def _check_kind(kind: str) -> None:
     if kind not in GROUPS:
-        raise RegistryError(f"unknown kind {kind!r}; use {' or '.join(GROUPS)}")
+        raise RegistryError(f"unknown kind {kind!r}; use {', '.join(GROUPS)}")
 
 
 def _entry_points(kind: str) -> list[Entry]:

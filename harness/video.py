@@ -10,7 +10,15 @@ from pathlib import Path
 
 import numpy as np
 
-from harness.sim.render import ARM_CAMERAS, GRASP_CAMERAS, Renderer, camera, check_video_path, write_video
+from harness.sim.render import (
+    ARM_CAMERAS,
+    GRASP_CAMERAS,
+    Renderer,
+    camera,
+    check_video_path,
+    overlay_text,
+    write_video,
+)
 
 
 def render_grasps(grasps: str | Path, rows: list[int], out: str | Path, protocol, hand: str | None = None,
@@ -87,4 +95,29 @@ def render_plans(scenes: str | Path, problems: list[tuple[int, int]], planner_na
             row = ex.run(episode, planner, on_step=shoot)
             shoot(ex, f"[{row['status']}{', collision' if row['collision'] else ''}]")
             frames += [frames[-1]] * (fps - 1)
+    return write_video(out, frames, fps)
+
+
+def render_nav(scenes: str | Path, problems: list[tuple[int, int]], planner_name: str, out: str | Path,
+               config=None, view: str = "top", size: tuple[int, int] = (320, 240), fps: int = 20) -> Path:
+    """The closed-loop navigation of each chosen problem (``view``: top or perspective), with the
+    target, the recent path and the step count overlaid, then its end held for a second."""
+    from harness.envs.nav_env import render_nav as frame
+    from harness.nav.dataset import load_episodes
+    from harness.nav.execute import NavConfig, NavExecutor
+    from harness.nav.planners import resolve_nav_planner
+    from harness.nav.robot import NavModel
+
+    check_video_path(out)
+    config = config or NavConfig()
+    planner = resolve_nav_planner(planner_name)
+    frames: list[np.ndarray] = []
+    for sid, k in problems:
+        episode = load_episodes(scenes, sid, [k])[0]
+        ex = NavExecutor(NavModel.build(episode.scene, config.physics_steps), config)
+        with Renderer(ex.nav.model, *size) as r:
+            row = ex.run(episode, planner, on_step=lambda e: frames.append(frame(r, e, view)))
+            last = frame(r, ex, view)
+            frames += [overlay_text(last, [f"scene {sid} problem {k}  {planner_name}",
+                                           f"[{row['status']}{', collision' if row['collision'] else ''}]"])] * fps
     return write_video(out, frames, fps)

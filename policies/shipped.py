@@ -11,6 +11,7 @@ The factories are registered in ``pyproject.toml`` (entry points ``harness.gener
     generators  grasp_diffusion (guided, rank + refine, as tuned), grasp_diffusion_no_guidance,
                 grasp_cvae, grasp_cvae_tta (test-time adaptation, as tuned)
     planners    arm_diffusion (guided, as tuned), arm_diffusion_no_guidance, arm_bc
+    nav planners nav_diffusion (guided), nav_diffusion_no_guidance, nav_bc
 
 Each takes ``checkpoint`` (default: the shipped file) and keyword arguments that override the
 shipped settings, e.g. ``harness grasp-gen --generator diffusion --param rank=1`` or
@@ -26,9 +27,11 @@ from policies.common.checkpoint import CheckpointError
 
 ROOT = Path(__file__).resolve().parent / "checkpoints"
 FILES = {"diffusion": "grasp_diffusion.pt", "cvae": "grasp_cvae.pt",
-         "arm_diffusion": "arm_diffusion.pt", "arm_bc": "arm_bc.pt"}
+         "arm_diffusion": "arm_diffusion.pt", "arm_bc": "arm_bc.pt",
+         "nav_diffusion": "nav_diffusion.pt", "nav_bc": "nav_bc.pt"}
 TRAIN = {"diffusion": "python -m policies.grasp.train", "cvae": "python -m policies.grasp.train",
-         "arm_diffusion": "python -m policies.arm.train", "arm_bc": "python -m policies.arm.train"}
+         "arm_diffusion": "python -m policies.arm.train", "arm_bc": "python -m policies.arm.train",
+         "nav_diffusion": "python -m policies.nav.train", "nav_bc": "python -m policies.nav.train"}
 SETTINGS = {"diffusion": ("guidance", "window", "clip", "form", "dims", "attraction", "self_penetration", "penetration",
                           "rank", "refine_steps", "refine_lr"),
             "cvae": ("tta_steps",)}
@@ -48,7 +51,7 @@ def settings(model: str) -> dict:
     """The tuned keyword arguments of a shipped model's class, from ``defaults.json``; empty when
     nothing is tuned. ``model``: ``diffusion``, ``cvae`` (grasps), ``arm_diffusion``, ``arm_bc``."""
     d = defaults().get(model, {})
-    if model.startswith("arm_"):
+    if model.startswith(("arm_", "nav_")):
         return _tuples(d.get("settings", {}))
     return _tuples({k: v for k, v in d.items() if k in SETTINGS[model]})
 
@@ -119,3 +122,26 @@ def arm_bc(checkpoint: str | None = None, **overrides):
     from policies.arm.plan import BCPlanner
 
     return BCPlanner(checkpoint or default_checkpoint("arm_bc"), **overrides)
+
+
+def nav_diffusion(checkpoint: str | None = None, **overrides):
+    """The navigation trajectory diffusion planner at its shipped settings (inpainting, guided)."""
+    from policies.nav.plan import NavDiffusionPlanner
+
+    return NavDiffusionPlanner(checkpoint or default_checkpoint("nav_diffusion"), **{**settings("nav_diffusion"), **overrides})
+
+
+def nav_diffusion_no_guidance(checkpoint: str | None = None, **overrides):
+    """The navigation diffusion planner with its guidance off (the model alone)."""
+    from policies.nav.plan import NavDiffusionPlanner
+
+    return NavDiffusionPlanner(checkpoint or default_checkpoint("nav_diffusion"),
+                               **{**settings("nav_diffusion"), "planning_scale": 0.0, "collision_scale": 0.0,
+                                  **overrides})
+
+
+def nav_bc(checkpoint: str | None = None, **overrides):
+    """The navigation behaviour-cloning planner."""
+    from policies.nav.plan import NavBCPlanner
+
+    return NavBCPlanner(checkpoint or default_checkpoint("nav_bc"), **overrides)

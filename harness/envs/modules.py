@@ -1,6 +1,7 @@
 """Policies as TensorDict modules, and TensorDict modules as policies.
 
 ``PlannerModule``   any planner (a registered name or a reset/act object) as a module for FrankaClutterEnv.
+``NavPlannerModule`` any navigation planner (kind ``nav_planner``) as a module for NavEnv.
 ``GeneratorModule`` any grasp generator (a registered name or a generator object) as a module for GraspEnv.
 ``GraspFilePlayer`` plays a grasp file in GraspEnv: episode e gets row e.
 ``ModulePlanner``   any module that honours the arm contract, as a planner for plan-eval.
@@ -23,7 +24,7 @@ from tensordict.nn import TensorDictModuleBase
 from harness import registry
 from harness.arm.module_planner import ModulePlanner  # noqa: F401 - this module's API too
 from harness.arm.planners import resolve_planner
-from harness.contract import ARM_OBS_KEYS, load_grasp_file
+from harness.contract import ARM_OBS_KEYS, NAV_OBS_KEYS, load_grasp_file
 from harness.grasp.generators import object_seed
 from harness.sim.hands import get_hand
 from harness.sim.objects import resolve_object
@@ -91,6 +92,51 @@ class PlannerModule(TensorDictModuleBase):
             actions.append(np.asarray(self._planners[i].act(obs), float))
         a = torch.as_tensor(np.stack(actions), dtype=torch.float64)
         td.set("action", a.reshape(*td.batch_size, 7))
+        return td
+
+
+class NavPlannerModule(TensorDictModuleBase):
+    """Reads NavEnv's observation keys and writes ``action`` (B, 2); batch-aware. Each
+    sub-environment's episode gets its own copy of the planner, reset with the episode
+    (``scenes``: the env's nav-make dataset; None: the env's built-in scenes)."""
+
+    def __init__(self, planner: str | object = "l2", scenes: str | Path | None = None, seed: int = 0,
+                 options: dict | None = None):
+        super().__init__()
+        from harness.nav.planners import resolve_nav_planner
+
+        self.in_keys, self.out_keys = list(NAV_OBS_KEYS) + ["scene_id", "problem_id"], ["action"]
+        self._proto = resolve_nav_planner(planner, options) if isinstance(planner, str) else planner
+        self.scenes, self.seed = scenes, seed
+        self._planners: dict[int, object] = {}
+        self._current: dict[int, tuple[int, int]] = {}
+
+    def _episode(self, sid: int, pid: int):
+        if self.scenes is not None:
+            from harness.nav.dataset import load_episodes
+
+            return load_episodes(self.scenes, sid, [pid])[0]
+        from harness.envs.nav_env import builtin_nav_episodes
+
+        for ep in builtin_nav_episodes(seed=self.seed):
+            if (ep.scene.scene_id, ep.problem.index) == (sid, pid):
+                return ep
+        raise KeyError(f"NavPlannerModule: no built-in episode {sid}/{pid}; give scenes=")
+
+    def forward(self, td: TensorDict) -> TensorDict:
+        _require(td, self.in_keys, type(self).__name__)
+        flat = td.reshape(-1) if td.batch_dims else td.unsqueeze(0)
+        actions = []
+        for i in range(flat.shape[0]):
+            obs = {k: flat[k][i].detach().cpu().numpy() for k in NAV_OBS_KEYS}
+            obs["step"] = obs["step"].reshape(())
+            key = (int(flat["scene_id"][i]), int(flat["problem_id"][i]))
+            if int(obs["step"]) == 0 or self._current.get(i) != key:
+                self._planners[i] = copy.deepcopy(self._proto)
+                self._planners[i].reset(self._episode(*key))
+                self._current[i] = key
+            actions.append(np.asarray(self._planners[i].act(obs), float))
+        td.set("action", torch.as_tensor(np.stack(actions), dtype=torch.float64).reshape(*td.batch_size, 2))
         return td
 
 
