@@ -639,10 +639,10 @@ def build_parser() -> argparse.ArgumentParser:
     dm.set_defaults(fn=cmd_demo)
 
     pl = sub.add_parser("plugins", help="list the registered planners and grasp generators, and where each comes from",
-                        description="List every planner and grasp generator a name resolves to: harness's built-in "
-                        "ones and the entry points (groups harness.planners and harness.generators) of every "
-                        "installed package, this project's learned models among them. Columns: kind, name, "
-                        "module:factory, origin.")
+                        description="List every planner, grasp generator and navigation planner a name resolves to: "
+                        "harness's built-in ones and the entry points (groups harness.planners, harness.generators "
+                        "and harness.nav_planners) of every installed package, this project's learned models among "
+                        "them. Columns: kind, name, module:factory, origin.")
     pl.set_defaults(fn=cmd_plugins)
 
     o = sub.add_parser("objects", help="list the built-in objects and their split",

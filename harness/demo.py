@@ -2,9 +2,10 @@
 
 It scores what ships today: the data-engine grasps on three built-in test objects, the
 registered generators on the same objects (``DEMO_GENERATORS``: the diffusion model with and
-without guidance, and the cVAE), and the ``l2`` and ``ompl`` planners with the learned ones
-(``DEMO_PLANNERS``: the diffusion planner and BC) on a small seeded clutter set; then it
-renders one push test and one plan and writes the report, whose first tables compare every
+without guidance, and the cVAE), the ``l2`` and ``ompl`` planners with the learned ones
+(``DEMO_PLANNERS``: the diffusion planner and BC) on a small seeded clutter set, and the
+navigation planners (``DEMO_NAV_PLANNERS``) on a small seeded nav-make set; then it renders
+one push test, one plan and one navigation episode and writes the report, whose first tables compare every
 grasp source and every planner. Every step resumes. With no GL library the videos are
 skipped, with one line saying why, and everything else is still done.
 
@@ -12,7 +13,8 @@ skipped, with one line saying why, and everything else is still done.
     OUT/grasp/      grasp-eval results of the data engine
     OUT/gen_<name>/ grasp-eval results of each shipped generator
     OUT/plan_<name>/   plan-eval results (l2, ompl, diffusion, bc)
-    OUT/videos/     grasp_push.mp4, plan_ompl.mp4
+    OUT/nav_<name>/    nav-eval results (l2, astar, diffusion, bc) on a small nav-make set
+    OUT/videos/     grasp_push.mp4, plan_ompl.mp4, nav_astar.mp4
     OUT/report.md, OUT/report.html
 """
 
@@ -41,17 +43,23 @@ class DemoSize:
     trajectories_per_scene: int
     learned_per_scene: int  # problems per test scene for the learned planners (they plan at every step)
     max_steps: int = 300  # plan-eval's planning steps per episode
+    nav_scenes: int = 3  # the navigation half: nav-make scenes, test scenes, paths per scene
+    nav_test: int = 1
+    nav_trajectories: int = 6
     video_every: int = 4  # render every k-th physics step of the push test, planning step of the plan
     video_size: tuple[int, int] = (320, 240)
 
 
 FULL = DemoSize(("box_04", "union_03", "convex_03"), 10, 8, 4, 2, 5, 1, video_every=1)
-QUICK = DemoSize(("box_04",), 4, 2, 2, 1, 2, 1, max_steps=20, video_every=8, video_size=(160, 120))
+QUICK = DemoSize(("box_04",), 4, 2, 2, 1, 2, 1, max_steps=20, nav_scenes=2, nav_trajectories=2, video_every=8,
+                 video_size=(160, 120))
 
 
 DEMO_GENERATORS = ("diffusion", "diffusion_no_guidance", "cvae")  # registered names (harness.registry)
 DEMO_PLANNERS = ("l2", "ompl", "diffusion", "diffusion_no_guidance", "bc")
 REFERENCE_PLANNERS = ("l2", "ompl")  # cheap per step: every problem of the set; the others one per scene
+DEMO_NAV_PLANNERS = ("l2", "astar", "diffusion", "bc")
+REFERENCE_NAV_PLANNERS = ("l2", "astar")
 
 
 def _registered(kind: str, names: tuple[str, ...]) -> list[str]:
@@ -117,9 +125,24 @@ def run_demo(out: str | Path = "results/demo", workers: int = 2, progress: bool 
             if p in REFERENCE_PLANNERS:
                 raise
             print(f"harness demo: planner {p} skipped: {one_line(e)}", file=sys.stderr)
+    from harness.nav.dataset import make_dataset as make_nav_dataset
+    from harness.nav.evaluate import evaluate_nav
+
+    nav_scenes = out / "data" / "nav"
+    make_nav_dataset(nav_scenes, n_scenes=size.nav_scenes, n_test=size.nav_test,
+                     trajectories_per_scene=size.nav_trajectories, workers=workers, progress=progress)
+    navs = {}
+    for p in _registered("nav_planner", DEMO_NAV_PLANNERS):
+        try:
+            navs[p] = evaluate_nav(p, nav_scenes, "test", out / f"nav_{p}", workers=workers, progress=progress,
+                                   problems_per_scene=None if p in REFERENCE_NAV_PLANNERS else size.learned_per_scene)
+        except HarnessError as e:
+            if p in REFERENCE_NAV_PLANNERS:
+                raise
+            print(f"harness demo: navigation planner {p} skipped: {one_line(e)}", file=sys.stderr)
     videos = out / "videos"
     if videos_skipped is None:
-        from harness.video import render_grasps, render_plans
+        from harness.video import render_grasps, render_nav, render_plans
 
         try:
             if not (videos / "grasp_push.mp4").exists():
@@ -129,6 +152,11 @@ def run_demo(out: str | Path = "results/demo", workers: int = 2, progress: bool 
                 first = load_dataset(scenes)["split"]["test"][0]
                 render_plans(scenes, [(first, 0)], "ompl", videos / "plan_ompl.mp4", config=config,
                              size=size.video_size, every=size.video_every)
+            if not (videos / "nav_astar.mp4").exists():
+                from harness.nav.dataset import load_dataset as load_nav_dataset
+
+                first = load_nav_dataset(nav_scenes)["split"]["test"][0]
+                render_nav(nav_scenes, [(first, 0)], "astar", videos / "nav_astar.mp4", size=size.video_size)
         except RenderError as e:  # the library loads but no GL context can be made
             videos_skipped = str(e)
             print(f"harness demo: videos skipped: {e}", file=sys.stderr)
@@ -139,6 +167,8 @@ def run_demo(out: str | Path = "results/demo", workers: int = 2, progress: bool 
            for name, s in generated.items()},
         **{f"plan_{p}": {k: s[k] for k in ("n_problems", "success_rate", "reach_rate", "mean_steps", "collision_rate")}
            for p, s in plans.items()},
+        **{f"nav_{p}": {k: s[k] for k in ("n_problems", "success_rate", "spl", "mean_steps", "collision_rate")}
+           for p, s in navs.items()},
         "stats": str(stats_path_for(grasps)), "report": [str(md), str(page)], "videos_skipped": videos_skipped,
         "seconds": round(time.perf_counter() - t0, 1),
     }

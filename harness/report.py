@@ -86,6 +86,12 @@ PLAN_COMPARE_KEYS = ("n_problems", "success_rate", "reach_rate", "mean_steps", "
 PLAN_KEYS = ("n_problems", "n_invalid", "n_unstable", "success_rate", "reach_rate", "mean_steps",
              "collision_rate", "penetrating_collision_rate", "self_collision_rate", "max_penetration_mm", "max_contact_force_n",
              "mean_path_length_rad", "final_ee_position_error_mm", "planning_time_ms_per_step")
+NAV_KEYS = ("n_problems", "n_invalid", "n_unstable", "success_rate", "reach_rate", "spl", "mean_steps", "collision_rate",
+            "max_penetration_mm", "mean_path_length_m", "mean_expert_length_m", "planning_time_ms_per_step")
+
+
+def _is_nav(s: dict) -> bool:
+    return "n_problems" in s and "spl" in s
 
 
 def write_report(directory: str | Path) -> tuple[Path, Path]:
@@ -104,11 +110,15 @@ def write_report(directory: str | Path) -> tuple[Path, Path]:
         blocks.append(("h2", "Grasp sources compared"))
         blocks.append(("grid", (COMPARE_KEYS, [(rel, [_fmt(s.get(k)) for k in COMPARE_KEYS]) for rel, s in grasp_runs])))
     plan_runs = [(p.parent.relative_to(root).as_posix() or ".", json.loads(p.read_text())) for p in summaries]
-    plan_runs = [(rel, s) for rel, s in plan_runs if "n_problems" in s]
+    nav_runs = [(rel, s) for rel, s in plan_runs if _is_nav(s)]
+    plan_runs = [(rel, s) for rel, s in plan_runs if "n_problems" in s and not _is_nav(s)]
     if len(plan_runs) > 1:
         blocks.append(("h2", "Planners compared"))
         blocks.append(("grid", (PLAN_COMPARE_KEYS, [(rel, [_fmt(s.get(k)) for k in PLAN_COMPARE_KEYS])
                                                     for rel, s in plan_runs])))
+    if len(nav_runs) > 1:
+        blocks.append(("h2", "Navigation planners compared"))
+        blocks.append(("grid", (NAV_KEYS[3:], [(rel, [_fmt(s.get(k)) for k in NAV_KEYS[3:]]) for rel, s in nav_runs])))
     for s_path in summaries:
         s = json.loads(s_path.read_text())
         rel = s_path.parent.relative_to(root).as_posix() or "."
@@ -126,6 +136,13 @@ def write_report(directory: str | Path) -> tuple[Path, Path]:
             if pen:
                 blocks.append(("img", _plot_hist(pen, "penetration depth at the grasp pose", "mm",
                                                  assets / f"{tag}_penetration.png")))
+        elif _is_nav(s):
+            blocks.append(("h2", f"Navigation: {rel} (planner {s.get('planner')}, split {s.get('split')})"))
+            blocks.append(("table", [(k, _fmt(s.get(k))) for k in NAV_KEYS]))
+            per = s["per_scene"]
+            blocks.append(("img", _plot_bar([f"s{k}" for k in per], [v["success_rate"] for v in per.values()],
+                                            "success (reached, no contact) per scene", "success rate",
+                                            assets / f"{tag}_success.png")))
         elif "n_problems" in s:
             blocks.append(("h2", f"Plans: {rel} (planner {s.get('planner')}, split {s.get('split')})"))
             blocks.append(("table", [(k, _fmt(s.get(k))) for k in PLAN_KEYS]))

@@ -132,12 +132,12 @@ def nav_diffusion(checkpoint: str | None = None, **overrides):
 
 
 def nav_diffusion_no_guidance(checkpoint: str | None = None, **overrides):
-    """The navigation diffusion planner with its guidance off (the model alone)."""
+    """The navigation diffusion planner with its guidance off and one draw per step (the model alone)."""
     from policies.nav.plan import NavDiffusionPlanner
 
     return NavDiffusionPlanner(checkpoint or default_checkpoint("nav_diffusion"),
                                **{**settings("nav_diffusion"), "planning_scale": 0.0, "collision_scale": 0.0,
-                                  **overrides})
+                                  "samples": 1, **overrides})
 
 
 def nav_bc(checkpoint: str | None = None, **overrides):

@@ -152,14 +152,30 @@ def test_a_waypoint_past_the_step_limit_is_an_invalid_episode():
     assert r["status"] == "invalid" and "0.08 m step limit" in r["error"] and not r["success"]
 
 
+def test_a_start_in_contact_counts_once_and_a_reach_with_a_contact_counts_as_150_steps():
+    box = Piece("crate", "clutter", "box", (1.0, 1.5), (0.1, 0.1), 0.0, 0.5)
+    scene = room((3.0, 3.0), [box])
+    ep = episode(scene, (1.15, 1.5), (2.5, 1.5))  # the robot starts 5 cm into the crate
+    ex = NavExecutor(NavModel.build(scene))
+    ex.start(ep)
+    assert ex.contact_steps == 0
+    ex.advance(np.array([1.15, 1.5]))  # hold still: every physics step of the first planning step is in contact
+    assert ex.contact_steps == NavConfig().physics_steps and ex.first_contact == "crate" and ex.first_contact_step == 0
+    r = run(scene, ep, L2NavPlanner())
+    assert r["status"] == "reached" and r["collision"] and not r["success"]
+    assert r["steps"] == 150 and r["steps_run"] < 150 and r["spl"] == 0
+
+
 def test_spl_against_hand_computed_rows():
     assert spl(True, 4.0, 5.0) == 0.8 and spl(True, 4.0, 3.9) == 1.0 and spl(False, 4.0, 4.0) == 0.0
     rows = [{"success": True, "spl": spl(True, 2.0, 2.5), "status": "reached", "collision": False, "steps": 30},
-            {"success": False, "spl": 0.0, "status": "timeout", "collision": True, "steps": 150}]
+            {"success": False, "spl": 0.0, "status": "timeout", "collision": True, "steps": 150},
+            {"success": False, "spl": 0.0, "status": "reached", "collision": True, "steps": 150}]
     from harness.nav.evaluate import _rates
 
     r = _rates(rows, NavConfig())
-    assert r["spl"] == pytest.approx(0.4) and r["success_rate"] == 0.5 and r["mean_steps"] == 90
+    assert r["spl"] == pytest.approx(0.8 / 3) and r["success_rate"] == pytest.approx(1 / 3)
+    assert r["reach_rate"] == pytest.approx(2 / 3) and r["mean_steps"] == pytest.approx((30 + 150 + 150) / 3)
 
 
 def test_nav_eval_separates_the_expert_from_l2_and_resumes_after_a_kill(navset, tmp_path):
@@ -181,6 +197,30 @@ def test_nav_eval_separates_the_expert_from_l2_and_resumes_after_a_kill(navset, 
     main(["nav-eval", "--planner", "l2", "--scenes", str(navset), "--split", "all", "--out", str(out), "--quiet"])
     drop = lambda rs: [{k: v for k, v in r.items() if k != "planning_time_ms_per_step"} for r in rs]  # noqa: E731
     assert drop(_rows(p)) == drop(_rows(tmp_path / "full" / "episodes.jsonl"))
+
+
+def _edit_json(path, fn):
+    doc = json.loads(path.read_text())
+    fn(doc)
+    path.write_text(json.dumps(doc))
+
+
+@pytest.mark.parametrize("damage", ["kind", "split", "length"])
+def test_scene_files_with_bad_values_exit_2_with_one_line(navset, tmp_path, damage, capsys):
+    import shutil
+
+    root = tmp_path / "d"
+    shutil.copytree(navset, root)
+    if damage == "kind":
+        _edit_json(scene_dir(root, 1) / "scene.json", lambda d: d["pieces"][-1].update(kind="sofa2"))
+    elif damage == "split":
+        _edit_json(root / "split.json", lambda d: d["test"].append(d["train"][0]))  # train and test overlap
+    else:
+        _edit_json(scene_dir(root, 1) / "problems.json", lambda d: d["problems"][0].update(expert_length_m=-1))
+    assert main(["nav-eval", "--planner", "astar", "--scenes", str(root), "--split", "all", "--out",
+                 str(tmp_path / "o"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and ("split.json" in err if damage == "split" else "scene 1" in err), err
 
 
 @pytest.mark.parametrize("damage", ["cloud.npy", "problems.json", "paths.npy", "scene.json", "dataset.json"])

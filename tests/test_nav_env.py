@@ -45,19 +45,23 @@ def test_parallel_env_specs_and_a_collector(navset):
 
 
 def test_a_rollout_gives_nav_evals_rows(navset, tmp_path):
-    summary = evaluate_nav("astar", navset, "all", tmp_path / "e", progress=False)
-    env = NavEnv(scenes=navset, split="all", batch_size=(2,))
-    policy = NavPlannerModule("astar", scenes=navset)
-    rows = []
-    for _ in range(3):  # 6 problems, 2 at a time
-        td = env.rollout(150, policy, break_when_all_done=True)
-        rows += [env.result(i) for i in range(2)]
-    assert [r["success"] for r in rows] == [True] * 6 and summary["success_rate"] == 1.0
     import json
 
-    ev = [json.loads(x) for x in (tmp_path / "e" / "episodes.jsonl").read_text().splitlines()]
-    assert sorted(r["steps"] for r in rows) == sorted(r["steps"] for r in ev)
-    assert td["next", "done"][:, -1].all()
+    evaluate_nav("astar", navset, "all", tmp_path / "e", progress=False)
+    ev = {r["index"]: r for r in map(json.loads, (tmp_path / "e" / "episodes.jsonl").read_text().splitlines())}
+    env = NavEnv(scenes=navset, split="all", batch_size=(2,))
+    policy = NavPlannerModule("astar", scenes=navset)
+    rows = {}
+    for _ in range(3):  # 6 problems, 2 at a time
+        td = env.rollout(150, policy, break_when_all_done=True)
+        for i in range(2):
+            e = env._eps[i]
+            rows[f"{e.scene.scene_id:04d}/{e.problem.index:03d}"] = env.result(i)
+        assert td["next", "done"][:, -1].all()
+    drop = lambda r: {k: v for k, v in r.items() if k not in ("planning_time_ms_per_step", "index", "scene_id",  # noqa: E731
+                                                              "problem")}
+    assert sorted(rows) == sorted(ev) and all(drop(rows[k]) == drop(ev[k]) for k in ev)
+    assert all(r["success"] for r in rows.values())
 
 
 def test_a_waypoint_too_far_ends_only_its_own_episode():
@@ -88,3 +92,17 @@ def test_from_pixels_renders_each_camera(camera):
 def test_a_bad_camera_is_refused():
     with pytest.raises(ValueError, match="camera"):
         NavEnv(camera="side")
+
+
+def test_harness_render_nav_writes_a_video_and_refuses_an_arm_camera(navset, tmp_path, capsys):
+    from harness.cli import main
+    from harness.sim.render import default_gl
+
+    if default_gl() is None:
+        pytest.skip("no GL library loads here")
+    out = tmp_path / "nav.gif"
+    assert main(["render", "nav", "--scenes", str(navset), "--problems", "1/0", "--planner", "astar",
+                 "--camera", "perspective", "--out", str(out)]) == 0
+    assert out.stat().st_size > 10_000
+    assert main(["render", "nav", "--scenes", str(navset), "--camera", "side", "--out", str(tmp_path / "x.gif")]) == 2
+    assert "top or perspective" in capsys.readouterr().err

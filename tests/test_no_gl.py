@@ -83,7 +83,8 @@ def test_the_demo_without_gl_skips_only_the_videos_and_a_rerun_with_gl_adds_them
     report = run_demo(out, workers=1, progress=False, size=QUICK)
     assert rows.read_bytes() == written  # resumed, not scored again
     for f in ("grasp/summary.json", "plan_l2/summary.json", "plan_ompl/summary.json", "videos/grasp_push.mp4",
-              "videos/plan_ompl.mp4", "report.md", "report.html"):
+              "videos/plan_ompl.mp4", "nav_l2/summary.json", "nav_astar/summary.json", "videos/nav_astar.mp4",
+              "report.md", "report.html"):
         assert (out / f).stat().st_size > 0, f
     assert report["grasp"]["success_rate"] == 1.0 and report["videos_skipped"] is None  # the engine keeps passes
     assert (out / "report.html").read_text().count("data:image/png;base64") >= 5
@@ -99,3 +100,9 @@ def test_the_demo_without_gl_skips_only_the_videos_and_a_rerun_with_gl_adds_them
         assert f"| plan_{p} |" in table
         assert report[f"plan_{p}"]["n_problems"] == (QUICK.learned_per_scene if p in shipped else
                                                       QUICK.trajectories_per_scene)
+    table = md[md.index("## Navigation planners compared"):].split("\n\n")[1]
+    learned = [p for p in ("diffusion", "bc") if is_shipped("nav_" + p)]
+    for p in ("l2", "astar", *learned):  # the learned navigation planners beside l2 and the expert
+        assert f"| nav_{p} |" in table
+    assert report["nav_astar"]["success_rate"] == 1.0
+

@@ -133,7 +133,7 @@ class NavEnv(EnvBase):
             "scene_id": torch.tensor([e.scene.scene_id for e in self._eps]).reshape(B),
             "problem_id": torch.tensor([e.problem.index for e in self._eps]).reshape(B),
             "collision": torch.as_tensor(self._last_hit.copy()).reshape(*B, 1),
-            "penetration_mm": torch.as_tensor([ex.deepest * 1000 for ex in self._execs],
+            "penetration_mm": torch.as_tensor([ex.deepest_m * 1000 for ex in self._execs],
                                               dtype=torch.float32).reshape(*B, 1),
             "invalid": torch.as_tensor([ex.status == "invalid" for ex in self._execs]).reshape(*B, 1),
         }

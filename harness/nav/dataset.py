@@ -164,6 +164,9 @@ def load_dataset(root: str | Path) -> dict:
     if not isinstance(split, dict) or not all(isinstance(v, list) and all(isinstance(i, int) for i in v)
                                               for v in split.values()):
         raise NavDatasetError(f"{root}/split.json is corrupt: it needs lists of scene ids")
+    ids = [i for v in split.values() for i in v]
+    if len(ids) != len(set(ids)) or any(not 0 <= i < meta["n_scenes"] for i in ids):
+        raise NavDatasetError(f"{root}/split.json is corrupt: its lists must be disjoint ids in [0, {meta['n_scenes']})")
     return {"meta": meta, "split": split}
 
 

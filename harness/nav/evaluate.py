@@ -4,14 +4,15 @@ Metrics (from the rows alone; every episode counts, invalid and unstable ones in
     success_rate               reached the target (within success_tol_m, 0.1 m) within 150 steps,
                                with no contact at any physics step
     reach_rate                 reached the target, contacts allowed
-    mean_steps                 planning steps to reach the target; episodes that did not reach it
-                               count as max_steps (150), the paper's reading
+    mean_steps                 planning steps of the successful episodes; every failure (not
+                               reached, or reached with a contact) counts as max_steps (150), the
+                               paper's reading
     collision_rate             episodes in which the robot touched a wall or furniture
     spl                        success weighted by path length (Anderson et al. 2018):
                                mean of S_i l_i / max(p_i, l_i), l_i the expert path's length,
                                p_i the executed one's
     mean_path_length_m         executed path length (valid episodes)
-    planning_time_ms_per_step  wall time of the planner's act(), per planning step
+    planning_time_ms_per_step  wall time of the planner's reset() and act(), per planning step
 """
 
 from __future__ import annotations
@@ -62,7 +63,7 @@ def _rates(rs: list[dict], config: NavConfig) -> dict:
         "reach_rate": sum(r["status"] == "reached" for r in rs) / n,
         "collision_rate": sum(r["collision"] for r in rs) / n,
         "spl": sum(r["spl"] for r in rs) / n,
-        "mean_steps": mean_or_none(r["steps"] if r["status"] == "reached" else config.max_steps for r in rs),
+        "mean_steps": mean_or_none(r["steps"] if r["success"] else config.max_steps for r in rs),
     }
 
 
@@ -85,9 +86,10 @@ def summarize(rows: list[dict], config: NavConfig) -> dict:
 def evaluate_nav(planner: str, scenes: str | Path, split: str, out: str | Path, config: NavConfig = NavConfig(),
                  workers: int = 1, problems_per_scene: int | None = None, progress: bool = True,
                  planner_options: dict | None = None, max_scenes: int | None = None,
-                 backend: Backend = LOCAL) -> dict:
+                 backend: Backend = LOCAL, only_scenes: list[int] | None = None) -> dict:
     """``planner_options``: keyword arguments of the planner's factory (a learned planner's
-    ``checkpoint`` among them); ``max_scenes``: the split's first N scenes only."""
+    ``checkpoint`` among them); ``max_scenes``: the split's first N scenes only; ``only_scenes``:
+    these scenes of the split only (a tuning set carved from ``train``)."""
     from harness.parallel import worker_pool
 
     if max_scenes is not None and max_scenes < 1:
@@ -101,16 +103,28 @@ def evaluate_nav(planner: str, scenes: str | Path, split: str, out: str | Path, 
     spec = (planner, json.dumps(rebuild() if callable(rebuild) else options, sort_keys=True))
     root = Path(scenes).resolve()
     ds = load_dataset(root)
+    ids = scene_ids(root, split)
+    if only_scenes is not None:
+        missing = sorted(set(only_scenes) - set(ids))
+        if missing:
+            raise NavDatasetError(f"scenes {missing} are not in split {split!r} of {root}")
+        ids = [i for i in ids if i in set(only_scenes)]
     tasks = []
-    for sid in scene_ids(root, split)[:max_scenes]:  # every file a worker reads is checked here: corrupt exits 2
-        n = len(load_episodes(root, sid))
+    for sid in ids[:max_scenes]:  # every file a worker reads is checked here: corrupt exits 2
+        episodes = load_episodes(root, sid)
+        try:
+            NavModel.build(episodes[0].scene, config.physics_steps) if episodes else None
+        except Exception as e:  # noqa: BLE001 - a scene.json whose values MuJoCo refuses
+            raise NavDatasetError(f"scene {sid} in {root}: scene.json does not compile: {e}") from None
+        n = len(episodes)
         tasks += [(sid, k) for k in range(n)][:problems_per_scene]
     if not tasks:
         raise NavDatasetError(f"split {split!r} of {root} has no problems")
     meta = {"planner": planner, **({"planner_options": options} if options else {}),
             **({"planner_identity": identity} if identity is not None else {}), "scenes": str(root),
             "dataset": ds["meta"], "split": split, "problems_per_scene": problems_per_scene,
-            **({"max_scenes": max_scenes} if max_scenes else {}), "config": config.to_dict()}
+            **({"max_scenes": max_scenes} if max_scenes else {}),
+            **({"only_scenes": sorted(only_scenes)} if only_scenes is not None else {}), "config": config.to_dict()}
     with ResultStore(out, "episodes.jsonl", meta) as store:
         todo = [t for t in tasks if f"{t[0]:04d}/{t[1]:03d}" not in store]
         chunks: list[tuple] = []

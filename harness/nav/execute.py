@@ -21,6 +21,7 @@ Observation (``dict`` of NumPy arrays; the TensorDict keys of ``NavEnv``):
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import asdict, dataclass
 from typing import Callable, Protocol
@@ -32,9 +33,7 @@ from harness.errors import HarnessError
 from harness.nav.expert import MAX_STEP_M, NavProblem
 from harness.nav.robot import NavModel
 from harness.nav.scene import NavScene
-from harness.sim.stability import bad_state_warning
-
-_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+from harness.sim.stability import BAD_STATE_WARNINGS
 
 
 @dataclass(frozen=True)
@@ -45,6 +44,17 @@ class NavConfig:
     success_tol_m: float = 0.1
     physics_steps: int = 20  # MuJoCo steps (of 5 ms) per planning step
     history: int = 8
+
+    def __post_init__(self) -> None:
+        for name in ("max_steps", "physics_steps", "history"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+                raise ValueError(f"{name} must be an integer >= 1, not {v!r}")
+        for name in ("max_step_m", "step_tol_m", "success_tol_m"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v) or v < 0 or \
+                    (v == 0 and name != "step_tol_m"):
+                raise ValueError(f"{name} must be a finite number > 0, not {v!r}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -72,6 +82,8 @@ class InvalidWaypoint(HarnessError):
 
 
 def check_waypoint(waypoint, position: np.ndarray, config: NavConfig) -> np.ndarray:
+    """``waypoint`` as a (2,) float array at most ``max_step_m`` (+ ``step_tol_m``) from ``position``,
+    or ``InvalidWaypoint`` saying why not."""
     a = np.asarray(waypoint, dtype=float)
     if a.shape != (2,):
         raise InvalidWaypoint(f"planner returned shape {a.shape}, expected (2,)")
@@ -98,10 +110,16 @@ class NavExecutor:
         n, a = nav.nsample, nav.history_adr
         self._readings = self.data.history[a + 2 + n: a + 2 + n + 2 * n].reshape(n, 2)  # (found, dist) per step
         self._now = int(nav.model.sensor_adr[nav.model.sensor("robot_contact").id])
-        self._saved = np.empty(mujoco.mj_stateSize(nav.model, _STATE))
+        self._warnings = self.data.warning.number  # a view: MuJoCo's warning counters
+        a = int(nav.qpos[0])
+        if list(nav.qpos) != [a, a + 1]:
+            raise ValueError("the robot's x and y slides must be adjacent in qpos")
+        self._xy = slice(a, a + 2)
+        self._reach = config.max_step_m + config.step_tol_m
+        self._found = self._readings[:, 0]
 
     def position(self) -> np.ndarray:
-        return self.data.qpos[self.nav.qpos].copy()
+        return self.data.qpos[self._xy].copy()
 
     def start(self, episode: NavEpisode) -> None:
         m, d, c = self.nav.model, self.data, self.config
@@ -113,17 +131,17 @@ class NavExecutor:
         self._pos = self.position()
         self._target = np.asarray(episode.problem.target_m, float)
         self.history = np.tile(self._pos, (c.history, 1))
-        self.path_len = self.think = 0.0
-        self.deepest = 0.0
+        self.path_length_m = self.think_s = 0.0
+        self.deepest_m = 0.0
         self.steps = self.contact_steps = 0
         self.first_contact, self.first_contact_step, self.error = None, None, None
         self.status = "running"
-        if self._contact_now():  # a start inside an obstacle: its first state is a contact
-            self._count_now()
         self._settle()
+        if self.status != "running" and self._contact_now():  # no step will read this state
+            self._count_now()
 
     def _settle(self) -> None:
-        if np.hypot(*(self._pos - self._target)) < self.config.success_tol_m:
+        if math.hypot(self._pos[0] - self._target[0], self._pos[1] - self._target[1]) < self.config.success_tol_m:
             self.status = "reached"
         elif self.steps >= self.config.max_steps:
             self.status = "timeout"
@@ -133,7 +151,11 @@ class NavExecutor:
                 "history": self.history.copy(), "step": np.asarray(self.steps)}
 
     def checked(self, waypoint) -> np.ndarray:
-        return check_waypoint(waypoint, self._pos, self.config)
+        """``waypoint`` as a (2,) float array within the step limit, or ``InvalidWaypoint``."""
+        a = np.asarray(waypoint, dtype=float)
+        if a.shape == (2,) and math.hypot(a[0] - self._pos[0], a[1] - self._pos[1]) <= self._reach:  # NaN: False
+            return a
+        return check_waypoint(a, self._pos, self.config)
 
     def advance(self, waypoint: np.ndarray) -> int:
         """Track one validated waypoint; return the physics steps of it that began in contact."""
@@ -141,23 +163,25 @@ class NavExecutor:
             raise RuntimeError(f"advance() on an episode that has ended ({self.status})")
         m, d = self.nav.model, self.data
         d.ctrl[:] = waypoint
-        if self.first_contact is None:
-            mujoco.mj_getState(m, d, self._saved, _STATE)
+        if self.first_contact is None:  # the state this step starts from, to replay it on a first contact
+            self._saved = (d.time, d.qpos.copy(), d.qvel.copy(), d.qacc_warmstart.copy())
         mujoco.mj_step(m, d, self.config.physics_steps)
-        hit = self._readings[:, 0] > 0
-        n_hit = int(hit.sum())
-        if n_hit:
+        n_hit = 0
+        if self._found.any():
+            hit = self._found > 0
+            n_hit = int(hit.sum())
             self.contact_steps += n_hit
-            self.deepest = max(self.deepest, -float(self._readings[hit, 1].min()))
+            self.deepest_m = max(self.deepest_m, -float(self._readings[hit, 1].min()))
             if self.first_contact is None:
                 self._name_first_contact()
                 self.first_contact_step = self.steps
         self.steps += 1
-        pos = self.position()
-        if not np.isfinite(pos).all() or bad_state_warning(d) is not None:
+        pos = d.qpos[self._xy].copy()
+        w = self._warnings
+        if not (math.isfinite(pos[0]) and math.isfinite(pos[1])) or any(w[i] for i in BAD_STATE_WARNINGS):
             self.status, self.error = "unstable", "MuJoCo reported a bad state during tracking"
             return n_hit
-        self.path_len += float(np.hypot(*(pos - self._pos)))
+        self.path_length_m += math.hypot(pos[0] - self._pos[0], pos[1] - self._pos[1])
         self._pos = pos
         self.history[:-1] = self.history[1:]
         self.history[-1] = pos
@@ -174,7 +198,7 @@ class NavExecutor:
 
     def _count_now(self) -> None:
         self.contact_steps += 1
-        self.deepest = max(self.deepest, -float(self.data.sensordata[self._now + 1]))
+        self.deepest_m = max(self.deepest_m, -float(self.data.sensordata[self._now + 1]))
         if self.first_contact is None:
             self.first_contact, self.first_contact_step = self._pair_now(), self.steps
 
@@ -191,7 +215,7 @@ class NavExecutor:
         """Replay this planning step one physics step at a time, from its saved state, to name the
         first piece touched; the replay ends in the same state."""
         m, d = self.nav.model, self.data
-        mujoco.mj_setState(m, d, self._saved, _STATE)
+        d.time, d.qpos[:], d.qvel[:], d.qacc_warmstart[:] = self._saved
         for _ in range(self.config.physics_steps):
             mujoco.mj_step(m, d)
             if self.first_contact is None:
@@ -208,18 +232,18 @@ class NavExecutor:
         return {
             "status": status,
             "success": bool(success),
-            "steps": int(self.steps) if status == "reached" else c.max_steps,
+            "steps": int(self.steps) if success else c.max_steps,  # a failure counts as max_steps
             "steps_run": int(self.steps),
             "collision": bool(self.contact_steps > 0),
             "contact_steps": int(self.contact_steps),
-            "max_penetration_mm": _finite(self.deepest * 1000),
+            "max_penetration_mm": _finite(self.deepest_m * 1000),
             "first_contact": self.first_contact,
             "first_contact_step": self.first_contact_step,
-            "path_length_m": round(self.path_len, 6),
+            "path_length_m": round(self.path_length_m, 6),
             "expert_length_m": p.expert_length_m,
-            "spl": round(spl(success, p.expert_length_m, self.path_len), 6),
+            "spl": round(spl(success, p.expert_length_m, self.path_length_m), 6),
             "final_distance_m": _finite(final, 6),
-            "planning_time_ms_per_step": round(self.think * 1000 / max(self.steps, 1), 4),
+            "planning_time_ms_per_step": round(self.think_s * 1000 / max(self.steps, 1), 4),
             "error": self.error,
         }
 
@@ -228,10 +252,12 @@ class NavExecutor:
         """A whole episode with ``planner``; ``on_step(self)`` is called at the start and after
         every executed planning step (video)."""
         self.start(episode)
+        t = time.perf_counter()
         try:
             planner.reset(episode)
         except Exception as e:  # noqa: BLE001 - a planner's own failure is this episode's result
             self.invalidate(f"planner.reset raised {type(e).__name__}: {e}")
+        self.think_s += time.perf_counter() - t  # a planner that plans at reset pays for it here
         if on_step is not None:
             on_step(self)
         while self.status == "running":
@@ -246,7 +272,7 @@ class NavExecutor:
                 self.invalidate(f"planner.act raised {type(e).__name__}: {e}")
                 break
             finally:
-                self.think += time.perf_counter() - t
+                self.think_s += time.perf_counter() - t
             self.advance(waypoint)
             if on_step is not None:
                 on_step(self)

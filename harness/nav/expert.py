@@ -29,6 +29,8 @@ MAX_STEP_M = 0.08  # the paper's largest move per planning step
 
 @dataclass(frozen=True)
 class NavProblem:
+    """A start and a target on the floor, and the expert path's length and steps between them."""
+
     index: int
     start_m: tuple[float, float]
     target_m: tuple[float, float]
@@ -43,7 +45,10 @@ class NavProblem:
         start, target = tuple(float(x) for x in d["start_m"]), tuple(float(x) for x in d["target_m"])
         if len(start) != 2 or len(target) != 2 or not np.isfinite([*start, *target]).all():
             raise ValueError("start_m and target_m need 2 finite numbers each")
-        return cls(int(d["index"]), start, target, float(d["expert_length_m"]), int(d["expert_steps"]))
+        length, steps = float(d["expert_length_m"]), int(d["expert_steps"])
+        if not (np.isfinite(length) and length >= 0) or steps < 0:
+            raise ValueError(f"expert_length_m must be a finite number >= 0 and expert_steps >= 0, not {length}, {steps}")
+        return cls(int(d["index"]), start, target, length, steps)
 
 
 @dataclass(frozen=True)

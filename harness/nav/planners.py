@@ -13,6 +13,7 @@ Planners are named through ``harness.registry`` (kind ``nav_planner``).
 
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 
 import numpy as np
@@ -25,9 +26,11 @@ from harness.nav.scene import NavScene
 
 def capped_step(position: np.ndarray, toward: np.ndarray, max_step_m: float = MAX_STEP_M) -> np.ndarray:
     """The point at most ``max_step_m`` from ``position`` on the way to ``toward``."""
-    delta = np.asarray(toward, float) - position
-    n = float(np.hypot(*delta))
-    return position + delta * min(1.0, max_step_m / n) if n > 0 else np.asarray(position, float).copy()
+    px, py = float(position[0]), float(position[1])
+    dx, dy = float(toward[0]) - px, float(toward[1]) - py
+    n = math.hypot(dx, dy)
+    f = min(1.0, max_step_m / n) if n > 0 else 0.0
+    return np.array([px + dx * f, py + dy * f])
 
 
 class L2NavPlanner:

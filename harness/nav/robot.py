@@ -57,8 +57,9 @@ class NavModel:
         return self.model.geom(geom).name or f"geom{geom}"
 
 
-def build_spec(scene: NavScene, physics_steps: int = 20) -> mujoco.MjSpec:
-    """The scene's MJCF with the robot, its servos and its contact sensor."""
+def build_spec(scene: NavScene, physics_steps: int = 20, contact_sensor: bool = True) -> mujoco.MjSpec:
+    """The scene's MJCF with the robot, its servos and (unless not ``contact_sensor``: the bare
+    physics of ``scripts/bench_nav.py``) its contact sensor."""
     spec = mujoco.MjSpec.from_string(scene.mjcf())
     spec.option.timestep = TIMESTEP_S
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
@@ -76,13 +77,15 @@ def build_spec(scene: NavScene, physics_steps: int = 20) -> mujoco.MjSpec:
     for name in ("robot_x", "robot_y"):
         a = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         a.set_to_position(kp=ROBOT_MASS_KG * w * w, kv=2 * ROBOT_MASS_KG * w)
+    spec.visual.headlight.diffuse = [0.5, 0.5, 0.5]
+    spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
+    spec.worldbody.add_light(name="ceiling", pos=[scene.size_m[0] / 2, scene.size_m[1] / 2, 6], dir=[0, 0, -1],
+                             diffuse=[0.4, 0.4, 0.4], castshadow=False)
+    if not contact_sensor:
+        return spec
     s = spec.add_sensor(name="robot_contact", type=mujoco.mjtSensor.mjSENS_CONTACT,
                         objtype=mujoco.mjtObj.mjOBJ_GEOM, objname="robot",
                         reftype=mujoco.mjtObj.mjOBJ_BODY, refname="world")
     s.intprm[0], s.intprm[1], s.intprm[2] = _FOUND | _DIST, _REDUCE_MINDIST, 1
     s.nsample = physics_steps
-    spec.visual.headlight.diffuse = [0.5, 0.5, 0.5]
-    spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
-    spec.worldbody.add_light(name="ceiling", pos=[scene.size_m[0] / 2, scene.size_m[1] / 2, 6], dir=[0, 0, -1],
-                             diffuse=[0.4, 0.4, 0.4], castshadow=False)
     return spec

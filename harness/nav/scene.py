@@ -36,6 +36,8 @@ class Piece:
     height_m: float
 
     def __post_init__(self) -> None:
+        if self.kind not in COLORS:
+            raise ValueError(f"piece {self.name!r}: kind {self.kind!r}; use one of {', '.join(COLORS)}")
         n = {"box": 2, "cylinder": 1}.get(self.shape)
         if n is None:
             raise ValueError(f"piece {self.name!r}: shape {self.shape!r}; use box or cylinder")
@@ -100,6 +102,7 @@ class Piece:
         return np.column_stack([local + self.center_m, z])
 
     def area_m2(self) -> float:
+        """The area of the sides and the top (the cloud's share of this piece)."""
         h = self.height_m
         if self.shape == "cylinder":
             r = self.half_m[0]
@@ -125,6 +128,10 @@ class NavSceneConfig:
     furniture_per_m2: float = 0.3  # attempts per square metre of floor
     grid_m: float = 0.02  # occupancy cell side
     max_tries: int = 400
+
+    def __post_init__(self) -> None:
+        if not (0.005 <= self.grid_m <= 0.1) or self.wall_thickness_m <= 0 or self.wall_height_m <= 0:
+            raise ValueError("grid_m must lie in [0.005, 0.1] m, and the walls' thickness and height be positive")
 
 
 @dataclass(frozen=True)
@@ -160,9 +167,13 @@ class NavScene:
 
     @classmethod
     def from_dict(cls, d: dict) -> "NavScene":
+        """The scene of a ``scene.json``; a bad value raises ``ValueError`` (or ``KeyError``, ``TypeError``)."""
         cfg = NavSceneConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in d["config"].items()})
         doors = tuple(Door(tuple(x["center_m"]), float(x["width_m"]), int(x["axis"])) for x in d["doors"])
-        return cls(int(d["scene_id"]), int(d["seed"]), tuple(float(x) for x in d["size_m"]),
+        size = tuple(float(x) for x in d["size_m"])
+        if len(size) != 2 or not all(np.isfinite(size)) or min(size) <= 0:
+            raise ValueError(f"size_m must be 2 positive numbers, not {d['size_m']}")
+        return cls(int(d["scene_id"]), int(d["seed"]), size,
                    tuple(tuple(float(x) for x in r) for r in d["rooms"]), doors,
                    tuple(Piece.from_dict(p) for p in d["pieces"]), cfg)
 
@@ -174,7 +185,7 @@ class NavScene:
         return tuple(p for p in self.pieces if p.kind != "wall")
 
     def mjcf(self) -> str:
-        """Standalone MJCF of the floor, walls and furniture (the robot is added by ``harness.nav.sim``)."""
+        """Standalone MJCF of the floor, walls and furniture (the robot is added by ``harness.nav.robot``)."""
         fmt = lambda v: " ".join(f"{x:.6g}" for x in v)  # noqa: E731
         w, d = self.size_m
         lines = [f'<mujoco model="nav_{self.scene_id:04d}">', "  <worldbody>",

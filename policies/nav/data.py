@@ -57,8 +57,9 @@ class NavPaths:
         return len(self.scene_of)
 
     def stats(self) -> dict:
-        """sigma_step (the expert steps' std per axis) and sigma_first (a window's first frame offset from
-        the current one, per axis), for the models' normalisation."""
+        """sigma_step (the expert steps' std per axis), and sigma_first, the scale of a window's first
+        frame's offset from the current one: set to 8 sigma_step, since that offset is up to the
+        history's length (at most H - 1 steps) and is held, never sampled."""
         steps = torch.cat([self.waypoints[a + 1:b] - self.waypoints[a:b - 1]
                            for a, b in zip(self.offsets[:-1].tolist(), self.offsets[1:].tolist())])
         return {"step_std": steps.std(0), "first_std": steps.std(0) * 8}

@@ -17,7 +17,7 @@ from torch import nn
 
 OBSTACLE_Z_M = 0.05
 CELL_M = 0.1
-MAP_CELLS = 64  # a 6.4 m square around the robot
+MAP_CELLS = 48  # a 4.8 m square around the robot
 PAD_CELLS = 40  # the global raster extends this far past the cloud (outside: occupied)
 
 
@@ -62,19 +62,18 @@ def crop_one(raster: SceneRaster, centers: torch.Tensor) -> torch.Tensor:
 
 
 class MapEncoder(nn.Module):
-    """A small CNN: the map (B, 1, 64, 64) -> tokens (B, 64, W), an 8 x 8 grid with position embeddings."""
+    """A small CNN: the map (B, 1, 48, 48) -> tokens (B, 36, W), a 6 x 6 grid with position embeddings."""
 
     def __init__(self, width: int = 128):
         super().__init__()
-        c = width // 4
         self.net = nn.Sequential(
-            nn.Conv2d(1, c, 3, 2, 1), nn.GELU(),           # 32
-            nn.Conv2d(c, 2 * c, 3, 2, 1), nn.GELU(),       # 16
-            nn.Conv2d(2 * c, width, 3, 2, 1), nn.GELU(),   # 8
-            nn.Conv2d(width, width, 3, 1, 1))
-        self.pos = nn.Parameter(torch.zeros(64, width))
+            nn.Conv2d(1, 16, 3, 2, 1), nn.GELU(),    # 24
+            nn.Conv2d(16, 32, 3, 2, 1), nn.GELU(),   # 12
+            nn.Conv2d(32, 64, 3, 2, 1), nn.GELU())   # 6
+        self.proj = nn.Linear(64, width)
+        self.pos = nn.Parameter(torch.zeros((MAP_CELLS // 8) ** 2, width))
         nn.init.normal_(self.pos, std=0.02)
 
     def forward(self, maps: torch.Tensor) -> torch.Tensor:
-        h = self.net(maps)  # (B, W, 8, 8)
-        return h.flatten(2).transpose(1, 2) + self.pos
+        h = self.net(maps)  # (B, 64, 6, 6)
+        return self.proj(h.flatten(2).transpose(1, 2)) + self.pos

@@ -1,6 +1,6 @@
 """The navigation planners' models: SceneDiffuser's trajectory diffusion on 2-D paths, and BC.
 
-Both read the robot's egocentric map (``policies.nav.maps``: 6.4 m around it, from the cloud)
+Both read the robot's egocentric map (``policies.nav.maps``: 4.8 m around it, from the cloud)
 and the target, and work in the robot's frame, translated to the current position c.
 
 ``NavDiffusion``: a trajectory tau is H frames of (x, y). The model works on

@@ -14,8 +14,10 @@ measured positions, and sends frame k (+ the steps since the plan). Guidance min
 on the free frames, each entry of the gradient step (normalised space) clipped at ``clip``:
 phi_p = sum_i exp(1 / max(||G - tau_i||_1, 0.1 m)) (the paper's planning objective) and
 phi_o = sum_i sum_v ReLU(r + margin - ||v - tau_i||) over the obstacle points v of the cloud
-(above the floor) within 3.2 m of the robot, in the plane (the paper's collision objective,
-with ``collision_margin`` added to r). An episode's sampler is seeded from (seed, scene id,
+(above the floor) within 2.4 m (in x and y) of the robot, in the plane (the paper's collision objective,
+with ``collision_margin`` added to r). With ``samples`` > 1 it draws that many plans at once and
+keeps the one that costs least, collision first (as the grasp generator ranks its draws). An
+episode's sampler is seeded from (seed, scene id,
 problem index), so its rows repeat exactly.
 
 ``NavBCPlanner`` sends the model's next step at every planning step.
@@ -97,7 +99,7 @@ class _Recorder:
 class NavDiffusionPlanner(_Recorder):
     def __init__(self, ckpt: str, fixed_frames: int = 15, replan_every: int = 1, ddim_steps: int | None = 10,
                  planning_scale: float = 0.2, collision_scale: float = 1.0, clip: float = 0.1,
-                 collision_margin: float = 0.03, collision_points: int = 2048, seed: int = 0,
+                 collision_margin: float = 0.03, collision_points: int = 2048, samples: int = 1, seed: int = 0,
                  threads: int | None = 1):
         self.checkpoint = ckpt
         self.model = build(checkpoint.load(ckpt, KINDS["diffusion"]))
@@ -108,7 +110,10 @@ class NavDiffusionPlanner(_Recorder):
             raise ValueError(f"replan_every must be at least 1, not {replan_every}")
         if planning_scale < 0 or collision_scale < 0:
             raise ValueError("planning_scale and collision_scale must be >= 0")
-        self.settings = {"fixed_frames": fixed_frames, "replan_every": replan_every, "ddim_steps": ddim_steps,
+        if samples < 1:
+            raise ValueError(f"samples must be at least 1, not {samples}")
+        self.samples = samples
+        self.settings = {"samples": samples, "fixed_frames": fixed_frames, "replan_every": replan_every, "ddim_steps": ddim_steps,
                          "planning_scale": planning_scale, "collision_scale": collision_scale, "clip": clip,
                          "collision_margin": collision_margin, "collision_points": collision_points, "seed": seed}
         self.k, self.replan_every, self.ddim_steps = fixed_frames, replan_every, ddim_steps
@@ -117,15 +122,30 @@ class NavDiffusionPlanner(_Recorder):
         if threads:
             torch.set_num_threads(threads)
 
-    def _guidance(self, goal: torch.Tensor):
-        if self.planning_scale == 0 and self.collision_scale == 0:
-            return None
-        m, k, H = self.model, self.k, self.model.horizon
-        here = torch.as_tensor(self._p[-1], dtype=torch.float32)
+    def _near(self, here: torch.Tensor) -> torch.Tensor:
+        """The obstacle points nearest ``here`` (at most ``collision_points``, within the map's square)."""
         pts = self._raster.obstacles
         near = pts[(pts - here).abs().max(-1).values < NEAR_M]
         if len(near) > self.collision_points:  # the nearest ones: those a 32-frame plan can reach
             near = near[torch.topk((near - here).norm(dim=-1), self.collision_points, largest=False).indices]
+        return near
+
+    def _pick(self, plans: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+        """Of ``samples`` plans (n, H, 2), the one whose free frames cost least: collision first
+        (at the robot's radius plus the margin), then the planning objective."""
+        if len(plans) == 1:
+            return plans[0]
+        free = plans[:, self.k:]
+        near = self._near(torch.as_tensor(self._p[-1], dtype=torch.float32))
+        hit = collision_cost(free, near, self.reach_m) if len(near) else torch.zeros(len(plans))
+        score = hit * 1e6 - exp_inv_l1(free, goal[None].expand(len(plans), -1))
+        return plans[int(torch.argmin(score))]
+
+    def _guidance(self, goal: torch.Tensor):
+        if self.planning_scale == 0 and self.collision_scale == 0:
+            return None
+        m, k, H = self.model, self.k, self.model.horizon
+        near = self._near(torch.as_tensor(self._p[-1], dtype=torch.float32))
 
         def make(current: torch.Tensor) -> Guidance:
             def phi(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
@@ -146,8 +166,9 @@ class NavDiffusionPlanner(_Recorder):
         step = int(obs["step"])
         if self._plan is None or step - self._plan_step >= self.replan_every:
             goal = torch.as_tensor(np.asarray(obs["target"]), dtype=torch.float32)
-            self._plan = self.model.sample(self.map_here(), goal, self.history(self.k), 1, self.generator,
-                                           self.ddim_steps, self._guidance(goal))[0]
+            plans = self.model.sample(self.map_here(), goal, self.history(self.k), self.samples, self.generator,
+                                      self.ddim_steps, self._guidance(goal))
+            self._plan = self._pick(plans, goal)
             self._plan_step = step
         i = min(self.k + step - self._plan_step, self.model.horizon - 1)
         return _cap(np.asarray(obs["position"], float), self._plan[i].double().numpy())

@@ -1,0 +1,132 @@
+"""The learned navigation planners: maps, objectives, training, checkpoints, nav-eval."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from harness.cli import main
+from harness.nav.dataset import load_episodes, make_dataset
+from harness.nav.evaluate import evaluate_nav
+from harness.nav.execute import NavConfig
+from harness.nav.occupancy import Occupancy
+from harness.nav.scene import ROBOT_RADIUS_M
+from policies.common import checkpoint
+from policies.nav.maps import CELL_M, MAP_CELLS, SceneRaster, crop_one
+from policies.nav.models import NavBCConfig, NavDiffusionConfig
+from policies.nav.plan import NavDiffusionPlanner, collision_cost, exp_inv_l1
+from policies.nav.train import train
+
+TINY = NavDiffusionConfig(horizon=16, chunk=4, width=32, layers=1, heads=2, T=10)
+TINY_BC = NavBCConfig(history=4, width=32, layers=1, heads=2)
+
+
+@pytest.fixture(scope="module")
+def navset(tmp_path_factory):
+    root = tmp_path_factory.mktemp("navplan") / "d"
+    make_dataset(root, n_scenes=3, n_test=1, trajectories_per_scene=4, progress=False)
+    return root
+
+
+@pytest.fixture(scope="module")
+def tiny(navset, tmp_path_factory):
+    d = tmp_path_factory.mktemp("tinynav")
+    diff = train("nav-diffusion", navset, d / "diff.pt", TINY, steps=120, batch=32, lr=3e-3, progress=False,
+                 val_scenes=1)
+    bc = train("nav-bc", navset, d / "bc.pt", TINY_BC, steps=100, batch=32, lr=3e-3, progress=False, val_scenes=1)
+    return {"diffusion": d / "diff.pt", "bc": d / "bc.pt", "report": diff, "bc_report": bc}
+
+
+def test_the_map_from_the_cloud_agrees_with_the_occupancy_grid_from_the_geometry(navset):
+    ep = load_episodes(navset, 0)[0]
+    occ = Occupancy.of(ep.scene)
+    raster = SceneRaster(ep.cloud)
+    here = np.asarray(ep.problem.start_m)
+    got = crop_one(raster, torch.as_tensor(here, dtype=torch.float32)[None])[0, 0].numpy() > 0.25  # bilinear reads
+    offs = (np.arange(MAP_CELLS) + 0.5) * CELL_M - MAP_CELLS * CELL_M / 2
+    gx, gy = np.meshgrid(offs + here[0], offs + here[1])
+    xy = np.column_stack([gx.ravel(), gy.ravel()])
+    # a map cell holds an obstacle where the exact footprints come within 3/4 of a cell of its centre
+    near = np.min([p.distance_m(xy) for p in ep.scene.pieces], axis=0) < CELL_M * 0.75
+    inside = (xy[:, 0] > 0) & (xy[:, 0] < ep.scene.size_m[0]) & (xy[:, 1] > 0) & (xy[:, 1] < ep.scene.size_m[1])
+    agree = (got.ravel() == near)[inside]
+    assert agree.mean() > 0.9, agree.mean()
+    assert occ.free()[occ.cell(here[None])][0]
+
+
+def test_the_collision_objective_is_zero_on_expert_paths_and_large_inside_furniture(navset):
+    for ep in load_episodes(navset, 0):
+        pts = SceneRaster(ep.cloud).obstacles
+        tau = torch.as_tensor(ep.trajectory, dtype=torch.float32)[None]
+        assert float(collision_cost(tau, pts, ROBOT_RADIUS_M)) == 0.0
+    piece = ep.scene.furniture[0]
+    inside = torch.as_tensor(piece.center_m, dtype=torch.float32)[None, None]
+    assert float(collision_cost(inside, pts, ROBOT_RADIUS_M + piece.bound_m)) > 10
+
+
+def test_the_planning_objective_rises_toward_the_goal():
+    goal = torch.tensor([[2.0, 1.0]])
+    tau = torch.tensor([[[0.0, 0.0], [0.5, 0.2]]], requires_grad=True)
+    exp_inv_l1(tau, goal).sum().backward()
+    assert (tau.grad[0] @ (goal[0] - tau[0].detach()).T).diag().gt(0).all()
+
+
+def test_tiny_models_learn_and_resume_exactly(navset, tiny, tmp_path):
+    for kind, path in (("nav-diffusion", tiny["diffusion"]), ("nav-bc", tiny["bc"])):
+        ck = checkpoint.load(path, kind)
+        assert np.mean(ck["losses"][-20:]) < 0.7 * np.mean(ck["losses"][:5]), kind
+        assert ck["val_scenes"] and not set(ck["val_scenes"]) & set(ck["train_scenes"])
+    full = train("nav-bc", navset, tmp_path / "a.pt", TINY_BC, steps=6, batch=8, save_every=3, progress=False,
+                 val_scenes=1)
+    train("nav-bc", navset, tmp_path / "b.pt", TINY_BC, steps=3, batch=8, save_every=3, progress=False, val_scenes=1)
+    again = train("nav-bc", navset, tmp_path / "b.pt", TINY_BC, steps=6, batch=8, save_every=3, progress=False,
+                  val_scenes=1)
+    a, b = checkpoint.load(tmp_path / "a.pt", "nav-bc"), checkpoint.load(tmp_path / "b.pt", "nav-bc")
+    assert full["steps"] == again["steps"] == 6 and a["losses"] == b["losses"]
+    assert all(torch.equal(a["model"][k], b["model"][k]) for k in a["model"])
+
+
+def test_nav_eval_scores_the_learned_planners_deterministically_within_the_step_limit(navset, tiny, tmp_path, capsys):
+    opts = {"checkpoint": str(tiny["diffusion"]), "fixed_frames": 4, "ddim_steps": 3, "samples": 2,
+            "collision_scale": 100.0}
+    args = dict(problems_per_scene=2, progress=False, planner_options=opts, config=NavConfig(max_steps=25))
+    s1 = evaluate_nav("diffusion", navset, "all", tmp_path / "a", **args)
+    s2 = evaluate_nav("diffusion", navset, "all", tmp_path / "b", workers=2, **args)
+    rows = [[json.loads(x) for x in (tmp_path / d / "episodes.jsonl").read_text().splitlines()] for d in "ab"]
+    strip = lambda r: {k: v for k, v in r.items() if k != "planning_time_ms_per_step"}  # noqa: E731
+    assert [strip(r) for r in rows[0]] == [strip(r) for r in rows[1]]
+    assert s1["n_problems"] == s2["n_problems"] == 6 and s1["n_invalid"] == 0 and s1["planning_time_ms_per_step"] > 0
+    assert main(["nav-eval", "--planner", "bc", "--checkpoint", str(tiny["bc"]), "--scenes", str(navset), "--split",
+                 "test", "--out", str(tmp_path / "c"), "--param", "max_steps=40", "--quiet"]) == 0
+    assert json.loads((tmp_path / "c" / "summary.json").read_text())["n_invalid"] == 0
+    assert main(["nav-eval", "--planner", "diffusion", "--checkpoint", str(tiny["bc"]), "--scenes", str(navset),
+                 "--out", str(tmp_path / "d"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "nav-bc" in err and "nav-diffusion" in err
+
+
+def test_planner_settings_are_checked(tiny):
+    with pytest.raises(ValueError, match="fixed_frames 16"):
+        NavDiffusionPlanner(str(tiny["diffusion"]), fixed_frames=16)
+    with pytest.raises(ValueError, match="replan_every"):
+        NavDiffusionPlanner(str(tiny["diffusion"]), replan_every=0)
+    with pytest.raises(ValueError, match="samples"):
+        NavDiffusionPlanner(str(tiny["diffusion"]), samples=0)
+
+
+def test_of_several_plans_the_one_clear_of_the_cloud_is_kept(tiny):
+    planner = NavDiffusionPlanner(str(tiny["diffusion"]), fixed_frames=4, samples=3)
+    wall = np.column_stack([np.full(50, 1.0), np.linspace(-1, 1, 50), np.full(50, 1.0)])
+    floor = np.column_stack([np.random.default_rng(0).uniform(-2, 2, (200, 2)), np.zeros(200)])
+    planner._raster = SceneRaster(np.concatenate([wall, floor]).astype(np.float32))
+    planner._p = [np.zeros(2)]
+    H = planner.model.horizon
+    through = torch.stack([torch.linspace(0, 2, H), torch.zeros(H)], -1)  # crosses the wall at x = 1
+    beside = torch.stack([torch.linspace(0, 0.8, H), torch.zeros(H)], -1)  # stops short of it
+    far = torch.stack([torch.linspace(0, -0.5, H), torch.zeros(H)], -1)
+    goal = torch.tensor([2.0, 0.0])
+    kept = planner._pick(torch.stack([through, far, beside]), goal)
+    assert torch.equal(kept, beside)  # clear of the wall, and nearer the goal than the other clear one
