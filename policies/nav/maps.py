@@ -47,7 +47,6 @@ class SceneRaster:
 def crop(grids: torch.Tensor, los: torch.Tensor, extents: torch.Tensor, centers: torch.Tensor) -> torch.Tensor:
     """Maps (B, 1, MAP_CELLS, MAP_CELLS) around ``centers`` (B, 2), from each row's raster
     ``grids`` (B, 1, R, C) with origins ``los`` (B, 2) and sizes ``extents`` (B, 2)."""
-    B = centers.shape[0]
     half = MAP_CELLS * CELL_M / 2
     offs = (torch.arange(MAP_CELLS, dtype=torch.float32) + 0.5) * CELL_M - half
     gy, gx = torch.meshgrid(offs, offs, indexing="ij")

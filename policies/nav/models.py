@@ -31,7 +31,7 @@ from torch import nn
 
 from harness.api import MAX_STEP_M
 from policies.common import checkpoint
-from policies.common.diffusion import Guidance, eps_loss, make_schedule, sample_ddim, sample_ddpm
+from policies.common.diffusion import eps_loss, make_schedule, sample_ddim, sample_ddpm
 from policies.common.networks import TrajectoryDenoiser, _Layer
 from policies.nav.maps import MapEncoder
 
