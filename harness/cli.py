@@ -624,8 +624,8 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("dir", help="a results directory (e.g. the demo's)")
     rp.set_defaults(fn=cmd_report)
 
-    dm = sub.add_parser("demo", help="first look: score data-engine grasps and the l2/ompl planners on built-in "
-                                     "data, render a push test and a plan, write a report (about 140 s on 2 cores; --quick: about 35 s)",
+    dm = sub.add_parser("demo", help="first look: score data-engine grasps, the l2/ompl planners and the navigation planners on built-in "
+                                     "data, render a push test, a plan and a navigation episode, write a report (about 3 min on 2 cores; --quick: about 1 min)",
                         description="A first look, on built-in data with nothing downloaded: make data-engine grasps "
                         "on three test objects and score them, make a small clutter set and score the l2 and ompl "
                         "planners on it, render one push test and one plan (skipped with a note when no GL library "

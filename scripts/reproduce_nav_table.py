@@ -7,9 +7,10 @@
 ``l2`` and ``astar`` run every test problem; the learned planners run the first
 ``--problems-per-scene`` problems of each test scene (they sample at every planning step), and
 the table says how many. ``--ablation`` adds the diffusion planner with 1, 7, 15, 23 and 31 of
-its 32 frames fixed. ``--tune`` scores each named setting of the diffusion planner (a JSON object
-of name -> options) on the validation scenes, the training scenes its checkpoint left out, and
-never on test. Every run resumes.
+its 32 frames fixed. ``--tune`` scores each named setting of a learned planner (a JSON object of
+name -> options; ``_planner``: diffusion, the default, or bc; ``_checkpoint``: the checkpoint
+whose held-out scenes are used, and the one a setting without its own ``checkpoint`` runs) on the
+validation scenes, the training scenes the checkpoint left out, and never on test. Every run resumes.
 """
 
 from __future__ import annotations
@@ -45,13 +46,17 @@ def main() -> None:
         from policies.shipped import default_checkpoint
 
         settings = json.loads(Path(args.tune).read_text())
-        ckpt = str(Path(settings.get("_checkpoint", default_checkpoint("nav_diffusion"))).resolve())
-        ck = checkpoint.load(ckpt, "nav-diffusion")
+        planner = settings.get("_planner", "diffusion")
+        kind = {"diffusion": "nav-diffusion", "bc": "nav-bc"}[planner]
+        ckpt = str(Path(settings.get("_checkpoint", default_checkpoint(f"nav_{planner}"))).resolve())
+        ck = checkpoint.load(ckpt, kind)
         val = [int(x) for x in ck["val_scenes"]]
         for name, opts in settings.items():
             if name.startswith("_"):
                 continue
-            s = evaluate_nav("diffusion", args.scenes, "train", out / name, workers=args.workers,
+            if "checkpoint" in opts and checkpoint.load(opts["checkpoint"], kind)["val_scenes"] != ck["val_scenes"]:
+                raise SystemExit(f"{name}: its checkpoint holds out other validation scenes")
+            s = evaluate_nav(planner, args.scenes, "train", out / name, workers=args.workers,
                              problems_per_scene=args.problems_per_scene, planner_options={"checkpoint": ckpt, **opts},
                              only_scenes=val)
             lines.append(_row(name, s))
