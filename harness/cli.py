@@ -628,8 +628,9 @@ def build_parser() -> argparse.ArgumentParser:
                                      "data, render a push test, a plan and a navigation episode, write a report (about 3 min on 2 cores; --quick: about 1 min)",
                         description="A first look, on built-in data with nothing downloaded: make data-engine grasps "
                         "on three test objects and score them, make a small clutter set and score the l2 and ompl "
-                        "planners on it, render one push test and one plan (skipped with a note when no GL library "
-                        "loads), and write OUT/report.html. Reruns resume.")
+                        "planners on it, make a small navigation set and score the l2 and A* planners and the learned "
+                        "ones on it, render one push test, one plan and one navigation episode (skipped with a note "
+                        "when no GL library loads), and write OUT/report.html. Reruns resume.")
     dm.add_argument("--out", default="results/demo", help="results directory (reruns resume)")
     dm.add_argument("--workers", type=int, default=2, help="parallel worker processes")
     dm.add_argument("--quick", action="store_true",
