@@ -15,7 +15,12 @@ from harness.arm.execute import InvalidAction
 
 
 class ModulePlanner:
-    """A TensorDict module, called on one observation at a time, as a plan-eval planner."""
+    """A TensorDict module, called on one observation at a time, as a plan-eval planner.
+
+    ``action_dim``, ``invalid`` and ``action_name`` say what the module's ``action`` must be, and
+    what a wrong one raises; the navigation planner (``harness.nav.module_planner``) sets its own."""
+
+    action_dim, invalid, action_name = 7, InvalidAction, "joint target"
 
     def __init__(self, module):
         self.module = module
@@ -28,9 +33,10 @@ class ModulePlanner:
         td["step"] = td["step"].reshape(1)
         td["scene_id"], td["problem_id"] = torch.tensor(self._ids[0]), torch.tensor(self._ids[1])
         out = self.module(td)
+        shape = (self.action_dim,)
         if out is None or "action" not in out.keys():
-            raise InvalidAction("the policy wrote no 'action' key (expected a (7,) joint target)")
+            raise self.invalid(f"the policy wrote no 'action' key (expected a {shape} {self.action_name})")
         a = out["action"].detach().cpu().double().numpy()
-        if a.shape != (7,):
-            raise InvalidAction(f"the policy's 'action' has shape {a.shape}, expected (7,)")
+        if a.shape != shape:
+            raise self.invalid(f"the policy's 'action' has shape {a.shape}, expected {shape}")
         return a

@@ -49,17 +49,24 @@ def _require(td: TensorDict, keys, who: str) -> None:
 
 
 class PlannerModule(TensorDictModuleBase):
-    """Reads the arm observation keys and writes ``action``; batch-aware."""
+    """Reads the arm observation keys and writes ``action``; batch-aware. Each sub-environment's
+    episode gets its own copy of the planner, reset with the episode (``_episode``)."""
+
+    obs_keys, action_dim = ARM_OBS_KEYS, 7
 
     def __init__(self, planner: str | object = "l2", scenes: str | Path | None = None, seed: int = 0,
                  options: dict | None = None):
         super().__init__()
-        self.in_keys, self.out_keys = list(ARM_OBS_KEYS) + ["scene_id", "problem_id"], ["action"]
-        self._proto = resolve_planner(planner, options) if isinstance(planner, str) else planner
+        self.in_keys, self.out_keys = list(self.obs_keys) + ["scene_id", "problem_id"], ["action"]
+        self._proto = self._resolve(planner, options) if isinstance(planner, str) else planner
         self.scenes, self.seed = scenes, seed
         self._planners: dict[int, object] = {}
         self._current: dict[int, tuple[int, int]] = {}
         self._episodes: dict[tuple[int, int], object] = {}
+
+    @staticmethod
+    def _resolve(planner: str, options: dict | None):
+        return resolve_planner(planner, options)
 
     def _episode(self, sid: int, pid: int):
         from harness.arm.dataset import load_episodes
@@ -82,7 +89,7 @@ class PlannerModule(TensorDictModuleBase):
         flat = td.reshape(-1) if td.batch_dims else td.unsqueeze(0)
         actions = []
         for i in range(flat.shape[0]):
-            obs = {k: flat[k][i].detach().cpu().numpy() for k in ARM_OBS_KEYS}
+            obs = {k: flat[k][i].detach().cpu().numpy() for k in self.obs_keys}
             obs["step"] = obs["step"].reshape(())
             key = (int(flat["scene_id"][i]), int(flat["problem_id"][i]))
             if int(obs["step"]) == 0 or self._current.get(i) != key:
@@ -91,25 +98,21 @@ class PlannerModule(TensorDictModuleBase):
                 self._current[i] = key
             actions.append(np.asarray(self._planners[i].act(obs), float))
         a = torch.as_tensor(np.stack(actions), dtype=torch.float64)
-        td.set("action", a.reshape(*td.batch_size, 7))
+        td.set("action", a.reshape(*td.batch_size, self.action_dim))
         return td
 
 
-class NavPlannerModule(TensorDictModuleBase):
-    """Reads NavEnv's observation keys and writes ``action`` (B, 2); batch-aware. Each
-    sub-environment's episode gets its own copy of the planner, reset with the episode
+class NavPlannerModule(PlannerModule):
+    """``PlannerModule`` for NavEnv: its observation keys, a (B, 2) waypoint, a navigation planner
     (``scenes``: the env's nav-make dataset; None: the env's built-in scenes)."""
 
-    def __init__(self, planner: str | object = "l2", scenes: str | Path | None = None, seed: int = 0,
-                 options: dict | None = None):
-        super().__init__()
+    obs_keys, action_dim = NAV_OBS_KEYS, 2
+
+    @staticmethod
+    def _resolve(planner: str, options: dict | None):
         from harness.nav.planners import resolve_nav_planner
 
-        self.in_keys, self.out_keys = list(NAV_OBS_KEYS) + ["scene_id", "problem_id"], ["action"]
-        self._proto = resolve_nav_planner(planner, options) if isinstance(planner, str) else planner
-        self.scenes, self.seed = scenes, seed
-        self._planners: dict[int, object] = {}
-        self._current: dict[int, tuple[int, int]] = {}
+        return resolve_nav_planner(planner, options)
 
     def _episode(self, sid: int, pid: int):
         if self.scenes is not None:
@@ -122,22 +125,6 @@ class NavPlannerModule(TensorDictModuleBase):
             if (ep.scene.scene_id, ep.problem.index) == (sid, pid):
                 return ep
         raise KeyError(f"NavPlannerModule: no built-in episode {sid}/{pid}; give scenes=")
-
-    def forward(self, td: TensorDict) -> TensorDict:
-        _require(td, self.in_keys, type(self).__name__)
-        flat = td.reshape(-1) if td.batch_dims else td.unsqueeze(0)
-        actions = []
-        for i in range(flat.shape[0]):
-            obs = {k: flat[k][i].detach().cpu().numpy() for k in NAV_OBS_KEYS}
-            obs["step"] = obs["step"].reshape(())
-            key = (int(flat["scene_id"][i]), int(flat["problem_id"][i]))
-            if int(obs["step"]) == 0 or self._current.get(i) != key:
-                self._planners[i] = copy.deepcopy(self._proto)
-                self._planners[i].reset(self._episode(*key))
-                self._current[i] = key
-            actions.append(np.asarray(self._planners[i].act(obs), float))
-        td.set("action", torch.as_tensor(np.stack(actions), dtype=torch.float64).reshape(*td.batch_size, 2))
-        return td
 
 
 class GraspFilePlayer(TensorDictModuleBase):
