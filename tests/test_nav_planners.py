@@ -130,3 +130,30 @@ def test_of_several_plans_the_one_clear_of_the_cloud_is_kept(tiny):
     goal = torch.tensor([2.0, 0.0])
     kept = planner._pick(torch.stack([through, far, beside]), goal)
     assert torch.equal(kept, beside)  # clear of the wall, and nearer the goal than the other clear one
+
+
+@pytest.mark.skipif(not __import__("policies.shipped", fromlist=["x"]).is_shipped("nav_diffusion"),
+                    reason="no shipped navigation checkpoints in this checkout")
+def test_the_shipped_models_beat_their_architectures_with_random_weights(navset):
+    """On expert windows of scenes the shipped models never saw: their losses, against the same
+    architectures with fresh random weights."""
+    from policies.nav.data import NavPaths
+    from policies.nav.models import KINDS, build
+    from policies.shipped import default_checkpoint
+
+    data = NavPaths.load(navset, "all")
+    for name, kind in (("nav_diffusion", "nav-diffusion"), ("nav_bc", "nav-bc")):
+        ck = checkpoint.load(default_checkpoint(name), kind)
+        assert torch.load(default_checkpoint(name), weights_only=True)["command"].startswith("python -m policies.nav.train")
+        shipped = build(ck)
+        torch.manual_seed(0)
+        config_cls, model_cls = KINDS[kind]
+        random = model_cls(config_cls(**ck["config"]), ck["step_std"].numpy(), ck["first_std"].numpy()).eval()
+        fixed = (1, shipped.horizon - 1) if kind == "nav-diffusion" else (shipped.config.history,) * 2
+        losses = []
+        for model in (shipped, random):
+            g = torch.Generator().manual_seed(1)
+            with torch.no_grad():
+                losses.append(np.mean([float(model.loss(*data.batch(64, g, model.horizon, fixed), g))
+                                       for _ in range(4)]))
+        assert losses[0] < 0.5 * losses[1], (name, losses)
