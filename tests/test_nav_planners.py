@@ -132,6 +132,27 @@ def test_of_several_plans_the_one_clear_of_the_cloud_is_kept(tiny):
     assert torch.equal(kept, beside)  # clear of the wall, and nearer the goal than the other clear one
 
 
+def test_traced_sampling_is_bit_identical_to_eager(tiny, monkeypatch):
+    from policies.common import traced
+
+    planner = NavDiffusionPlanner(str(tiny["diffusion"]), fixed_frames=4, samples=2, ddim_steps=5,
+                                  collision_scale=10.0)
+    wall = np.column_stack([np.full(50, 0.5), np.linspace(-1, 1, 50), np.full(50, 1.0)])
+    planner._raster = SceneRaster(wall.astype(np.float32))
+    planner._p = [np.zeros(2)]
+    goal, history = torch.tensor([2.0, 0.3]), torch.zeros(4, 2)
+    maps = torch.zeros(1, 1, MAP_CELLS, MAP_CELLS)
+
+    def sample():
+        return planner.model.sample(maps, goal, history, 2, torch.Generator().manual_seed(5), 5,
+                                    planner._guidance(goal))
+
+    fast = sample()
+    assert planner.model.__dict__["_traced_eps"]._traces
+    monkeypatch.setattr(traced.Traced, "__call__", lambda self, *a: self.module(*a))
+    assert torch.equal(fast, sample())
+
+
 @pytest.mark.skipif(not __import__("policies.shipped", fromlist=["x"]).is_shipped("nav_diffusion"),
                     reason="no shipped navigation checkpoints in this checkout")
 def test_the_shipped_models_beat_their_architectures_with_random_weights(navset):

@@ -170,6 +170,36 @@ def test_guidance_reads_the_held_entries_and_leaves_them_held():
     assert seen and all(torch.equal(v, values[:, :2]) for v in seen)
 
 
+def test_traced_planning_is_bit_identical_to_eager(clutter, tiny, monkeypatch):
+    """The sampler's eps and the collision cost run through TorchScript traces: the same plans."""
+    from types import SimpleNamespace
+
+    from harness.arm.dataset import load_scene
+    from policies.common import traced
+
+    _, cloud = load_scene(clutter, 0)
+    episode = SimpleNamespace(scene=SimpleNamespace(scene_id=0), problem=SimpleNamespace(index=1))
+    q0, goal = _random_q(2, seed=4)
+
+    def plans():
+        planner = DiffusionPlanner(str(tiny["diffusion"]), fixed_frames=3, ddim_steps=5, objective="neg_l1_sum",
+                                   planning_scale=1.0, clip=1.0, collision_scale=100.0, collision_points=64,
+                                   guide_frames=4, collision_below_t=6)
+        planner.reset(episode)
+        q, out = q0, []
+        for step in range(3):
+            q = planner.act({"cloud": cloud, "q": q, "q_goal": goal, "step": step})
+            out.append(q)
+        return np.stack(out), planner
+
+    fast, planner = plans()
+    assert planner._sphere_cost._traces and planner.model.__dict__["_traced_eps"]._traces
+    monkeypatch.setattr(traced.Traced, "__call__", lambda self, *a: self.module(*a))
+    eager, _ = plans()
+    assert np.array_equal(fast, eager)
+    assert not np.array_equal(fast[0], fast[1])
+
+
 def test_a_tiny_planner_overfits_its_scene(clutter, tiny):
     from policies.arm.trajectory_diffusion import TrajectoryDiffusion
 

@@ -22,6 +22,9 @@ is with where the scene's tokens are.
 Each reverse step clips its estimate of x to the joint limits (first frame) and to steps of at
 most ``MAX_STEP_RAD`` per joint; the sample's free frames are clamped to the joint limits, and
 its first k frames are the history as given.
+
+Sampling in eval mode runs ``eps`` through TorchScript traces (``policies.common.traced``),
+bit-identical to the eager call and faster at planning's batch of one.
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ from harness.api import arm_description
 from policies.common.diffusion import Guidance, eps_loss, make_schedule, sample_ddim, sample_ddpm
 from policies.common.kinematics import ArmKinematics
 from policies.common.networks import ObjectEncoder, TrajectoryDenoiser
+from policies.common.traced import sampling_eps
 
 J = 7
 MAX_STEP_RAD = 0.06  # per joint and frame; the expert's waypoints are at most 0.05 rad apart
@@ -152,7 +156,8 @@ class TrajectoryDiffusion(nn.Module):
         mask = fixed[0, :, None].expand(-1, J).reshape(-1)
         values = torch.zeros(n, H, J)
         values[:, :k] = self.normalise(history[None])[0]
-        model = lambda x, t: self.eps(x, t, g, ctx, fixed)  # noqa: E731
+        eps = sampling_eps(self)
+        model = lambda x, t: eps(x, t, g, ctx, fixed)  # noqa: E731
         hold = (mask, values.reshape(n, -1))
         if ddim_steps:
             x = sample_ddim(model, self.schedule, (n, H * J), generator, ddim_steps, guidance,

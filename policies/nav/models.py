@@ -33,6 +33,7 @@ from harness.api import MAX_STEP_M
 from policies.common import checkpoint
 from policies.common.diffusion import eps_loss, make_schedule, sample_ddim, sample_ddpm
 from policies.common.networks import TrajectoryDenoiser, _Layer
+from policies.common.traced import sampling_eps
 from policies.nav.maps import MapEncoder
 
 GOAL_SCALE_M = 3.0
@@ -120,7 +121,8 @@ class NavDiffusion(nn.Module):
         mask = fixed[0, :, None].expand(-1, 2).reshape(-1)
         values = torch.zeros(n, H, 2)
         values[:, :k] = self.normalise(history[None], history[-1:])[0]
-        model = lambda x, t: self.eps(x, t, g, ctx, fixed)  # noqa: E731
+        eps = sampling_eps(self)
+        model = lambda x, t: eps(x, t, g, ctx, fixed)  # noqa: E731
         hold = (mask, values.reshape(n, -1))
         guidance = guidance_for(current) if guidance_for is not None else None
         if ddim_steps:
