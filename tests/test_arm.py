@@ -5,6 +5,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from harness.api import DatasetError
 from harness.arm.collision import CollisionChecker
 from harness.arm.dataset import load_problems, load_trajectories, make_dataset, scene_dir
 from harness.arm.evaluate import evaluate_planner
@@ -240,6 +241,17 @@ def test_replay_of_expert_trajectories_succeeds(dataset, tmp_path):
     assert s["n_problems"] == 9 and s["success_rate"] == 1.0 and s["collision_rate"] == 0.0
     rows = [json.loads(x) for x in (tmp_path / "replay" / "plans.jsonl").read_text().splitlines()]
     assert [r["index"] for r in rows] == sorted(r["index"] for r in rows)
+
+
+def test_plan_eval_on_chosen_scenes_only(dataset, tmp_path):
+    from harness.arm.dataset import scene_ids
+
+    ids = scene_ids(dataset, "all")
+    s = evaluate_planner("l2", dataset, "all", tmp_path / "some", progress=False, only_scenes=ids[1:])
+    rows = [json.loads(x) for x in (tmp_path / "some" / "plans.jsonl").read_text().splitlines()]
+    assert s["n_problems"] == 6 and {r["scene_id"] for r in rows} == set(ids[1:])
+    with pytest.raises(DatasetError, match=r"scenes \[99\] are not in split 'all'"):
+        evaluate_planner("l2", dataset, "all", tmp_path / "bad", progress=False, only_scenes=[99])
 
 
 def test_plan_eval_resumes_after_a_torn_row(dataset, tmp_path):

@@ -171,7 +171,8 @@ def test_guidance_reads_the_held_entries_and_leaves_them_held():
 
 
 def test_traced_planning_is_bit_identical_to_eager(clutter, tiny, monkeypatch):
-    """The sampler's eps and the collision cost run through TorchScript traces: the same plans."""
+    """The sampler's eps runs through TorchScript traces: the same plans, guided and with the
+    collision term (whose gradient is not traced: TorchScript's autodiff changed the rounding)."""
     from types import SimpleNamespace
 
     from harness.arm.dataset import load_scene
@@ -193,7 +194,7 @@ def test_traced_planning_is_bit_identical_to_eager(clutter, tiny, monkeypatch):
         return np.stack(out), planner
 
     fast, planner = plans()
-    assert planner._sphere_cost._traces and planner.model.__dict__["_traced_eps"]._traces
+    assert planner.model.__dict__["_traced_eps"]._traces
     monkeypatch.setattr(traced.Traced, "__call__", lambda self, *a: self.module(*a))
     eager, _ = plans()
     assert np.array_equal(fast, eager)

@@ -167,9 +167,11 @@ def summarize(rows: list[dict], config: ExecConfig) -> dict:
 def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Path,
                      config: ExecConfig = ExecConfig(), workers: int = 1, problems_per_scene: int | None = None,
                      progress: bool = True, planner_options: dict | None = None, max_scenes: int | None = None,
-                     backend: Backend = LOCAL, warp: "WarpConfig | None" = None) -> dict:
+                     backend: Backend = LOCAL, warp: "WarpConfig | None" = None,
+                     only_scenes: list[int] | None = None) -> dict:
     """``planner_options``: ``checkpoint`` and keyword arguments of a learned planner;
-    ``max_scenes``: the split's first N scenes only (a tuning slice); ``backend``: where the
+    ``max_scenes``: the split's first N scenes only (a tuning slice); ``only_scenes``: these
+    scenes of the split only (a validation set carved from ``train``); ``backend``: where the
     episodes run (``harness.parallel``); the rows are the same on either. ``warp``: run each
     scene's problems as the worlds of MuJoCo Warp batches instead (``harness.warp``), the
     planners acting world by world; the rows have the same fields, from float32 physics."""
@@ -187,7 +189,13 @@ def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Pa
     spec = (planner, json.dumps(rebuild() if callable(rebuild) else options, sort_keys=True))
     root = Path(scenes).resolve()
     ds = load_dataset(root)
-    ids = scene_ids(root, split)[:max_scenes]
+    ids = scene_ids(root, split)
+    if only_scenes is not None:
+        missing = sorted(set(only_scenes) - set(ids))
+        if missing:
+            raise DatasetError(f"scenes {missing} are not in split {split!r} of {root}")
+        ids = [i for i in ids if i in set(only_scenes)]
+    ids = ids[:max_scenes]
     tasks = []
     for sid in ids:  # every file a worker will read is checked here, so a corrupt one exits 2 at once
         n = len(load_problems(root, sid))
@@ -199,6 +207,7 @@ def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Pa
     meta = {"planner": planner, **({"planner_options": options} if options else {}),
             **({"planner_identity": identity} if identity is not None else {}), "scenes": str(root), "dataset": ds["meta"], "split": split,
             "problems_per_scene": problems_per_scene, **({"max_scenes": max_scenes} if max_scenes else {}),
+            **({"only_scenes": sorted(only_scenes)} if only_scenes is not None else {}),
             "config": config.to_dict()}
     if warp is not None:
         warp.check()

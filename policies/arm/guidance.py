@@ -52,36 +52,21 @@ def objective(name: str) -> Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
     return OBJECTIVES[name]
 
 
-class SphereCost(torch.nn.Module):
-    """phi_o (B,) of trajectories q (B, n, 7) against obstacle points (P, 3), P >= 0."""
-
-    def __init__(self, kin: ArmKinematics, margin: float):
-        super().__init__()
+class SphereCollision:
+    def __init__(self, kin: ArmKinematics, cloud: np.ndarray, n_points: int = 512, margin: float = 0.02,
+                 above_table_m: float = 0.005):
+        pts = torch.as_tensor(np.asarray(cloud, np.float32)[np.asarray(cloud)[:, 2] > above_table_m])
         self.kin, self.margin = kin, margin
+        self.points = pts[farthest_points(pts, min(n_points, len(pts)))] if len(pts) else torch.zeros(0, 3)
         self.radius = kin.sphere_radius.to(torch.float32)
 
-    def forward(self, q: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
+    def __call__(self, q: torch.Tensor) -> torch.Tensor:
+        """phi_o (B,) of trajectories q (B, n, 7)."""
         B, n, _ = q.shape
         c = self.kin.spheres(q.reshape(B * n, 7)).to(q.dtype)  # (Bn, S, 3)
         reach = self.radius + self.margin
         cost = torch.relu(reach - c[..., 2]) ** 2
-        if points.shape[0]:
-            d = torch.cdist(c.reshape(-1, 3), points).min(-1).values.reshape(c.shape[:2])
+        if len(self.points):
+            d = torch.cdist(c.reshape(-1, 3), self.points).min(-1).values.reshape(c.shape[:2])
             cost = cost + torch.relu(reach - d) ** 2
         return cost.reshape(B, -1).sum(-1)
-
-
-class SphereCollision:
-    """``SphereCost`` against one scene's cloud: the ``n_points`` farthest-point samples of its
-    points above the table. ``cost`` (default: a new ``SphereCost``) may be shared between
-    scenes, e.g. a ``Traced`` one made once per planner."""
-
-    def __init__(self, kin: ArmKinematics, cloud: np.ndarray, n_points: int = 512, margin: float = 0.02,
-                 above_table_m: float = 0.005, cost: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None):
-        pts = torch.as_tensor(np.asarray(cloud, np.float32)[np.asarray(cloud)[:, 2] > above_table_m])
-        self.points = pts[farthest_points(pts, min(n_points, len(pts)))] if len(pts) else torch.zeros(0, 3)
-        self.cost = cost if cost is not None else SphereCost(kin, margin)
-
-    def __call__(self, q: torch.Tensor) -> torch.Tensor:
-        """phi_o (B,) of trajectories q (B, n, 7)."""
-        return self.cost(q, self.points)

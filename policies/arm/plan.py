@@ -36,13 +36,12 @@ import numpy as np
 import torch
 
 from harness.api import arm_description
-from policies.arm.guidance import SphereCollision, SphereCost
+from policies.arm.guidance import SphereCollision
 from policies.arm.guidance import objective as planning_objective
 from policies.arm.models import build
 from policies.common import checkpoint
 from policies.common.diffusion import Guidance
 from policies.common.kinematics import ArmKinematics
-from policies.common.traced import Traced
 
 KINDS = {"diffusion": "arm-diffusion", "bc": "arm-bc"}
 
@@ -133,7 +132,6 @@ class DiffusionPlanner(_Recorder):
         self.collision_points, self.collision_margin, self.seed = collision_points, collision_margin, seed
         self.guide_frames, self.collision_below_t = guide_frames, collision_below_t
         self.kin = ArmKinematics(arm_description(), dtype=torch.float32) if collision_scale > 0 else None
-        self._sphere_cost = Traced(SphereCost(self.kin, collision_margin)) if self.kin is not None else None
         if threads:
             torch.set_num_threads(threads)
 
@@ -142,8 +140,7 @@ class DiffusionPlanner(_Recorder):
 
     def _on_cloud(self, cloud: np.ndarray) -> None:
         if self.collision_scale > 0:
-            self._cost = SphereCollision(self.kin, cloud, self.collision_points, self.collision_margin,
-                                         cost=self._sphere_cost)
+            self._cost = SphereCollision(self.kin, cloud, self.collision_points, self.collision_margin)
 
     def guidance(self, goal: torch.Tensor) -> Guidance | None:
         if self.planning_scale == 0 and self._cost is None:

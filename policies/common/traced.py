@@ -3,9 +3,12 @@
 ``Traced(module)(*tensors)`` calls ``torch.jit.trace(module, tensors)`` the first time it sees
 the inputs' shapes and dtypes, and that trace after. A trace replays the operations it
 recorded, so a module whose Python branches on anything but those shapes must not be traced.
-The results are bit-identical to the eager call (checked in ``tests/test_planners.py``); what
-is saved is the per-operation overhead of ``nn.Module`` calls and of
-``nn.MultiheadAttention``'s checks, which dominates small networks at batch one on a CPU.
+Without autograd the results are bit-identical to the eager call (checked in
+``tests/test_planners.py``); with it they are not always (TorchScript's own gradient formulas
+round differently: traced, the arm's sphere-cost gradient changed one of 8 episodes), so only
+the samplers' ``eps`` is traced. What is saved is the per-operation overhead of ``nn.Module``
+calls and of ``nn.MultiheadAttention``'s checks, which dominates small networks at batch one
+on a CPU.
 TorchScript's profiling executor optimises a trace over its first two calls (a few hundred
 ms), so a trace pays off over many calls: make one per planner, not per episode.
 
