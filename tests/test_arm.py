@@ -250,7 +250,7 @@ def test_plan_eval_on_chosen_scenes_only(dataset, tmp_path):
     s = evaluate_planner("l2", dataset, "all", tmp_path / "some", progress=False, only_scenes=ids[1:])
     rows = [json.loads(x) for x in (tmp_path / "some" / "plans.jsonl").read_text().splitlines()]
     assert s["n_problems"] == 6 and {r["scene_id"] for r in rows} == set(ids[1:])
-    with pytest.raises(DatasetError, match=r"scenes \[99\] are not in split 'all'"):
+    with pytest.raises(DatasetError, match=r"only_scenes \[99\]: use scenes of split 'all'"):
         evaluate_planner("l2", dataset, "all", tmp_path / "bad", progress=False, only_scenes=[99])
 
 

@@ -17,7 +17,7 @@ from harness.nav.scene import ROBOT_RADIUS_M
 from policies.common import checkpoint
 from policies.nav.maps import CELL_M, MAP_CELLS, SceneRaster, crop_one
 from policies.nav.models import NavBCConfig, NavDiffusionConfig
-from policies.nav.plan import NavDiffusionPlanner, collision_cost, exp_inv_l1
+from policies.nav.plan import NavDiffusionPlanner, clear_waypoint, collision_cost, exp_inv_l1
 from policies.nav.train import train
 
 TINY = NavDiffusionConfig(horizon=16, chunk=4, width=32, layers=1, heads=2, T=10)
@@ -132,6 +132,17 @@ def test_of_several_plans_the_one_clear_of_the_cloud_is_kept(tiny):
     assert torch.equal(kept, beside)  # clear of the wall, and nearer the goal than the other clear one
 
 
+def test_the_clearance_step_moves_a_waypoint_off_a_wall_within_the_step_limit():
+    wall = np.column_stack([np.full(41, 0.15), np.linspace(-0.2, 0.2, 41)])  # a wall at x = 0.15 m
+    here, reach = np.zeros(2), ROBOT_RADIUS_M + 0.02
+    w = clear_waypoint(here, np.array([0.08, 0.0]), wall, reach, 20)
+    assert np.hypot(*(w - here)) <= 0.08 + 1e-9
+    assert np.hypot(*(wall - w).T).min() >= reach - 1e-9  # 0.15 - 0.10 = 0.05 m at most toward it
+    assert abs(w[1]) < 1e-9 and 0.0 < w[0] <= 0.05 + 1e-9
+    free = np.array([-0.05, 0.06])
+    assert np.array_equal(clear_waypoint(here, free, wall, reach, 20), free)  # nothing within reach
+
+
 def test_traced_sampling_is_bit_identical_to_eager(tiny, monkeypatch):
     from policies.common import traced
 
@@ -148,7 +159,8 @@ def test_traced_sampling_is_bit_identical_to_eager(tiny, monkeypatch):
                                     planner._guidance(goal))
 
     fast = sample()
-    assert planner.model.__dict__["_traced_eps"]._traces
+    traces = planner.model.__dict__["_traced_eps"]._traces
+    assert traces and all(isinstance(v, torch.jit.ScriptModule) for v in traces.values())
     monkeypatch.setattr(traced.Traced, "__call__", lambda self, *a: self.module(*a))
     assert torch.equal(fast, sample())
 

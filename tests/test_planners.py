@@ -1,5 +1,6 @@
 """The learned arm planners: FK against MuJoCo, guidance, inpainting, training, checkpoints, use."""
 
+import copy
 import json
 
 import mujoco
@@ -194,7 +195,9 @@ def test_traced_planning_is_bit_identical_to_eager(clutter, tiny, monkeypatch):
         return np.stack(out), planner
 
     fast, planner = plans()
-    assert planner.model.__dict__["_traced_eps"]._traces
+    traces = planner.model.__dict__["_traced_eps"]._traces
+    assert traces and all(isinstance(v, torch.jit.ScriptModule) for v in traces.values())
+    assert copy.deepcopy(planner).model is planner.model  # harness copies planners per episode: one trace
     monkeypatch.setattr(traced.Traced, "__call__", lambda self, *a: self.module(*a))
     eager, _ = plans()
     assert np.array_equal(fast, eager)

@@ -191,10 +191,11 @@ def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Pa
     ds = load_dataset(root)
     ids = scene_ids(root, split)
     if only_scenes is not None:
+        only_scenes = sorted({int(i) for i in only_scenes})
         missing = sorted(set(only_scenes) - set(ids))
-        if missing:
-            raise DatasetError(f"scenes {missing} are not in split {split!r} of {root}")
-        ids = [i for i in ids if i in set(only_scenes)]
+        if not only_scenes or missing:
+            raise DatasetError(f"only_scenes {missing or 'is empty'}: use scenes of split {split!r} of {root}")
+        ids = [i for i in ids if i in only_scenes]
     ids = ids[:max_scenes]
     tasks = []
     for sid in ids:  # every file a worker will read is checked here, so a corrupt one exits 2 at once
@@ -207,7 +208,7 @@ def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Pa
     meta = {"planner": planner, **({"planner_options": options} if options else {}),
             **({"planner_identity": identity} if identity is not None else {}), "scenes": str(root), "dataset": ds["meta"], "split": split,
             "problems_per_scene": problems_per_scene, **({"max_scenes": max_scenes} if max_scenes else {}),
-            **({"only_scenes": sorted(only_scenes)} if only_scenes is not None else {}),
+            **({"only_scenes": only_scenes} if only_scenes is not None else {}),
             "config": config.to_dict()}
     if warp is not None:
         warp.check()

@@ -42,6 +42,7 @@ from policies.arm.models import build
 from policies.common import checkpoint
 from policies.common.diffusion import Guidance
 from policies.common.kinematics import ArmKinematics
+from policies.common.traced import SharesModelOnCopy
 
 KINDS = {"diffusion": "arm-diffusion", "bc": "arm-bc"}
 
@@ -57,7 +58,7 @@ def _sha256(path: str) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-class _Recorder:
+class _Recorder(SharesModelOnCopy):
     """The measured joints of the episode so far, and the scene tokens of its cloud."""
 
     model: torch.nn.Module

@@ -20,6 +20,11 @@ keeps the one that costs least, collision first (as the grasp generator ranks it
 episode's sampler is seeded from (seed, scene id,
 problem index), so its rows repeat exactly.
 
+With ``clear_steps`` > 0 the waypoint sent is then moved off the cloud (``clear_waypoint``): up
+to that many steps of ``CLEAR_STEP_M`` down the collision objective of the waypoint and of the
+midpoint of the step to it, at r + ``clear_margin``, kept within the step limit. It is the
+collision objective again, on the one frame that is executed, after sampling.
+
 ``NavBCPlanner`` sends the model's next step at every planning step.
 """
 
@@ -34,6 +39,7 @@ import torch
 from harness.api import MAX_STEP_M, ROBOT_RADIUS_M
 from policies.common import checkpoint
 from policies.common.diffusion import Guidance
+from policies.common.traced import SharesModelOnCopy
 from policies.nav.maps import CELL_M, MAP_CELLS, SceneRaster, crop_one
 from policies.nav.models import build
 
@@ -58,13 +64,42 @@ def collision_cost(tau: torch.Tensor, points: torch.Tensor, reach_m: float) -> t
     return torch.relu(reach_m - d).sum(-1).reshape(tau.shape[0], -1).sum(-1)
 
 
+CLEAR_STEP_M = 0.005
+
+
+def clear_waypoint(position: np.ndarray, waypoint: np.ndarray, points: np.ndarray, reach_m: float,
+                   steps: int) -> np.ndarray:
+    """``waypoint`` moved by at most ``steps`` steps of ``CLEAR_STEP_M``, each along the negative
+    gradient direction of
+
+        c(w) = sum_v relu(reach - |w - v|) + relu(reach - |(w + p) / 2 - v|)
+
+    over the obstacle points v (P, 2), p the ``position``, and kept within ``MAX_STEP_M`` of p;
+    it stops where c = 0 (or the direction vanishes)."""
+    w = np.asarray(waypoint, float).copy()
+    if not len(points):
+        return w
+    for _ in range(steps):
+        grad = np.zeros(2)
+        for q, weight in ((w, 1.0), ((w + position) / 2, 0.5)):
+            d = q - points
+            n = np.hypot(d[:, 0], d[:, 1])
+            hit = (n < reach_m) & (n > 1e-9)
+            grad -= weight * (d[hit] / n[hit, None]).sum(0)
+        g = float(np.hypot(*grad))
+        if g < 1e-9:
+            break
+        w = _cap(position, w - CLEAR_STEP_M * grad / g)
+    return w
+
+
 def _cap(position: np.ndarray, target: np.ndarray) -> np.ndarray:
     d = target - position
     n = float(np.hypot(*d))
     return position + d * min(1.0, MAX_STEP_M / n) if n > 0 else position.copy()
 
 
-class _Recorder:
+class _Recorder(SharesModelOnCopy):
     model: torch.nn.Module
     seed: int
     checkpoint: str
@@ -100,7 +135,7 @@ class NavDiffusionPlanner(_Recorder):
     def __init__(self, ckpt: str, fixed_frames: int = 15, replan_every: int = 1, ddim_steps: int | None = 10,
                  planning_scale: float = 0.2, collision_scale: float = 1.0, clip: float = 0.1,
                  collision_margin: float = 0.03, collision_points: int = 2048, samples: int = 1, seed: int = 0,
-                 threads: int | None = 1):
+                 clear_steps: int = 0, clear_margin: float = 0.02, threads: int | None = 1):
         self.checkpoint = ckpt
         self.model = build(checkpoint.load(ckpt, KINDS["diffusion"]))
         H = self.model.horizon
@@ -112,10 +147,13 @@ class NavDiffusionPlanner(_Recorder):
             raise ValueError("planning_scale and collision_scale must be >= 0")
         if samples < 1:
             raise ValueError(f"samples must be at least 1, not {samples}")
-        self.samples = samples
+        if int(clear_steps) != clear_steps or clear_steps < 0 or clear_margin < 0:
+            raise ValueError(f"clear_steps must be a whole number >= 0 and clear_margin >= 0, not {clear_steps}, {clear_margin}")
+        self.samples, self.clear_steps, self.clear_reach_m = samples, clear_steps, ROBOT_RADIUS_M + clear_margin
         self.settings = {"samples": samples, "fixed_frames": fixed_frames, "replan_every": replan_every, "ddim_steps": ddim_steps,
                          "planning_scale": planning_scale, "collision_scale": collision_scale, "clip": clip,
-                         "collision_margin": collision_margin, "collision_points": collision_points, "seed": seed}
+                         "collision_margin": collision_margin, "collision_points": collision_points, "seed": seed,
+                         **({"clear_steps": clear_steps, "clear_margin": clear_margin} if clear_steps else {})}
         self.k, self.replan_every, self.ddim_steps = fixed_frames, replan_every, ddim_steps
         self.planning_scale, self.collision_scale, self.clip = planning_scale, collision_scale, clip
         self.reach_m, self.collision_points, self.seed = ROBOT_RADIUS_M + collision_margin, collision_points, seed
@@ -171,7 +209,13 @@ class NavDiffusionPlanner(_Recorder):
             self._plan = self._pick(plans, goal)
             self._plan_step = step
         i = min(self.k + step - self._plan_step, self.model.horizon - 1)
-        return _cap(np.asarray(obs["position"], float), self._plan[i].double().numpy())
+        here = np.asarray(obs["position"], float)
+        w = _cap(here, self._plan[i].double().numpy())
+        if self.clear_steps:
+            pts = self._raster.obstacles.numpy()
+            near = pts[np.abs(pts - here).max(-1) < MAX_STEP_M + self.clear_reach_m]
+            w = clear_waypoint(here, w, near.astype(float), self.clear_reach_m, self.clear_steps)
+        return w
 
 
 class NavBCPlanner(_Recorder):
