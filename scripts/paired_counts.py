@@ -4,7 +4,9 @@
 
 Reads two results folders of plan-eval or nav-eval (``plans.jsonl`` or ``episodes.jsonl``),
 pairs their rows by ``index`` (scene/problem) and counts, over the episodes both hold: both
-succeed, only the first, only the second, neither. The two-sided exact McNemar p-value is the
+succeed, only the first, only the second, neither. A row succeeds by its ``success`` field
+(nav-eval's) or, for plan-eval's rows, which have none, as plan-eval's success rate counts it:
+``status`` is ``reached`` and there was no collision. The two-sided exact McNemar p-value is the
 binomial test of the discordant pairs, p = min(1, 2 sum_{i <= min(b, c)} C(b + c, i) / 2^(b + c)),
 with b and c the two "only" counts. ``--by FIELD`` splits the counts by a row field (e.g. the
 arm's ``family``).
@@ -33,11 +35,18 @@ def mcnemar_p(b: int, c: int) -> float:
     return 1.0 if n == 0 else min(1.0, 2 * sum(comb(n, i) for i in range(min(b, c) + 1)) / 2 ** n)
 
 
+def outcome(row: dict, field: str = "success") -> bool:
+    if field == "success" and "success" not in row:
+        return row["status"] == "reached" and not row["collision"]
+    return bool(row[field])
+
+
 def paired(a: dict[str, dict], b: dict[str, dict], field: str = "success") -> dict:
     keys = sorted(set(a) & set(b))
-    both = sum(bool(a[k][field]) and bool(b[k][field]) for k in keys)
-    only_a = sum(bool(a[k][field]) and not b[k][field] for k in keys)
-    only_b = sum(not a[k][field] and bool(b[k][field]) for k in keys)
+    x, y = ({k: outcome(r[k], field) for k in keys} for r in (a, b))
+    both = sum(x[k] and y[k] for k in keys)
+    only_a = sum(x[k] and not y[k] for k in keys)
+    only_b = sum(not x[k] and y[k] for k in keys)
     return {"n": len(keys), "both": both, "only_first": only_a, "only_second": only_b,
             "neither": len(keys) - both - only_a - only_b,
             "first_rate": (both + only_a) / len(keys) if keys else None,

@@ -22,3 +22,10 @@ def test_paired_counts_and_mcnemar_by_hand(tmp_path):
     # two-sided exact: 2 (C(17,0) + C(17,1) + C(17,2)) / 2^17 = 308 / 131072
     assert abs(s["mcnemar_p"] - 308 / 131072) < 1e-15
     assert pc.mcnemar_p(0, 0) == 1.0 and pc.mcnemar_p(3, 3) == 1.0
+
+
+def test_plan_eval_rows_succeed_when_reached_without_collision():
+    assert pc.outcome({"status": "reached", "collision": False})
+    assert not pc.outcome({"status": "reached", "collision": True})
+    assert not pc.outcome({"status": "timeout", "collision": False})
+    assert pc.outcome({"success": True, "status": "timeout"})  # nav-eval's own field wins
