@@ -125,6 +125,30 @@ def test_collision_cost_is_zero_on_expert_paths_mostly_and_large_inside_an_obsta
     assert torch.isfinite(g).all() and g.abs().sum() > 0
 
 
+def test_collision_gradient_in_closed_form_equals_autograd_through_the_fk(clutter):
+    from harness.arm.dataset import load_scene
+
+    kin = ArmKinematics(arm_description(), dtype=torch.float32)
+    _, cloud = load_scene(clutter, 0)
+    cost = SphereCollision(kin, cloud, n_points=128, margin=0.04)
+    q = torch.as_tensor(_random_q(24, seed=2), dtype=torch.float32).reshape(2, 12, 7)
+    q[..., 1] = 1.4  # leaning over the table: spheres near it and the obstacles
+    x = q.clone().requires_grad_(True)
+    c = kin.spheres(x.reshape(-1, 7))
+    reach = cost.radius + cost.margin
+    nearest = cost.points[torch.cdist(c.detach().reshape(-1, 3), cost.points).argmin(-1)]
+    d = (c.reshape(-1, 3) - nearest).norm(dim=-1).reshape(c.shape[:2])
+    ref = (torch.relu(reach - c[..., 2]) ** 2 + torch.relu(reach - d) ** 2).reshape(2, -1).sum(-1)
+    weights = torch.tensor([1.0, 3.0])
+    want, = torch.autograd.grad((ref * weights).sum(), x)
+    y = q.clone().requires_grad_(True)
+    value = cost(y)
+    got, = torch.autograd.grad((value * weights).sum(), y)
+    assert torch.allclose(value, ref.detach(), rtol=1e-6, atol=1e-6) and ref.min() > 0
+    assert want.abs().max() > 0.1
+    assert torch.allclose(got, want, rtol=1e-4, atol=1e-5)
+
+
 def test_samplers_hold_the_fixed_entries_exactly():
     sched = linear_schedule(10)
     mask = torch.zeros(6, dtype=torch.bool)

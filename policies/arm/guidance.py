@@ -16,7 +16,8 @@ against the scene's point cloud and the table plane z = 0,
     phi_o = sum_frames sum_spheres relu(r_s + margin - dist(c_s, cloud))^2 + relu(r_s + margin - z_s)^2,
 
 with dist the distance to the nearest of ``n_points`` farthest-point samples of the cloud's
-points above the table (the table is the plane).
+points above the table (the table is the plane); its gradient in closed form
+(``SphereCollision``).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from typing import Callable
 import numpy as np
 import torch
 
-from policies.common.kinematics import ArmKinematics
+from policies.common.kinematics import _HINGE, ArmKinematics
 from policies.common.networks import farthest_points
 
 D_MIN = 0.1  # rad, L1 over the 7 joints
@@ -53,20 +54,91 @@ def objective(name: str) -> Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 
 
 class SphereCollision:
+    """phi_o of trajectories against one scene's cloud, with its gradient in closed form.
+
+    For a sphere centre c_s and a hinge j among its body's ancestors (world axis a_j through
+    o_j), dc_s/dq_j = a_j x (c_s - o_j), so with g_s = dphi_o/dc_s
+
+        dphi_o/dq_j = a_j . sum_s [(c_s - o_j) x g_s],
+
+    g_s = -2 relu(reach - z_s) e_z - 2 relu(reach - d_s) (c_s - v_s) / d_s, v_s the nearest
+    cloud point (found without a gradient, as min over the points is piecewise that one).
+    One FK pass without autograd gives the value and the gradient (``value_and_grad``);
+    calling the object returns the value with that gradient attached for autograd.
+    """
+
     def __init__(self, kin: ArmKinematics, cloud: np.ndarray, n_points: int = 512, margin: float = 0.02,
                  above_table_m: float = 0.005):
         pts = torch.as_tensor(np.asarray(cloud, np.float32)[np.asarray(cloud)[:, 2] > above_table_m])
         self.kin, self.margin = kin, margin
         self.points = pts[farthest_points(pts, min(n_points, len(pts)))] if len(pts) else torch.zeros(0, 3)
         self.radius = kin.sphere_radius.to(torch.float32)
+        self._hinges(kin)
+
+    def _hinges(self, kin: ArmKinematics) -> None:
+        n_joints = len(kin.desc.joint_ids)
+        slot, axis, anchor = [0] * n_joints, [None] * n_joints, [None] * n_joints
+        for i, joints in enumerate(kin._joints):
+            for kind, k, _, anchor_local, axis_local, _, _ in joints:
+                if k is not None:
+                    if kind != _HINGE:
+                        raise ValueError("the arm's collision gradient assumes hinge joints")
+                    slot[k], axis[k] = i, axis_local
+                    anchor[k] = anchor_local if anchor_local is not None else torch.zeros(3, dtype=kin.dtype)
+
+        def ancestors(i: int) -> set[int]:
+            out = set()
+            while i >= 0:
+                out.add(i)
+                i = kin._parent[i]
+            return out
+
+        self._joint_slot = torch.as_tensor(slot)
+        self._axis, self._anchor = torch.stack(axis).float(), torch.stack(anchor).float()
+        self._moves = torch.tensor([[slot[j] in ancestors(int(s)) for j in range(n_joints)] for s in kin.sphere_slot],
+                                   dtype=torch.float32)  # (S, J): joint j moves sphere s
+
+    @torch.no_grad()
+    def value_and_grad(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """phi_o (B,) and dphi_o/dq (B, n, 7) of trajectories q (B, n, 7)."""
+        B, n, J = q.shape
+        ps, Rs = self.kin.bodies_world(q.reshape(B * n, J))
+        ps, Rs = ps.float(), Rs.float()
+        s = self.kin.sphere_slot
+        c = ps[:, s] + (Rs[:, s] @ self.kin.sphere_local.float()[None, :, :, None])[..., 0]  # (Bn, S, 3)
+        reach = self.radius + self.margin
+        low = torch.relu(reach - c[..., 2])
+        cost = low ** 2
+        g = torch.zeros_like(c)
+        g[..., 2] = -2 * low
+        if len(self.points):
+            flat = c.reshape(-1, 3)
+            v = flat - self.points[torch.cdist(flat, self.points).argmin(-1)]
+            d = v.norm(dim=-1).clamp_min(1e-9)
+            near = torch.relu(reach.repeat(B * n) - d)
+            cost = cost + (near ** 2).reshape(c.shape[:2])
+            g = g + (-2 * near / d)[:, None].mul(v).reshape(c.shape)
+        j = self._joint_slot
+        a = (Rs[:, j] @ self._axis[None, :, :, None])[..., 0]  # (Bn, J, 3)
+        o = ps[:, j] + (Rs[:, j] @ self._anchor[None, :, :, None])[..., 0]
+        moment = torch.einsum("bsk,sj->bjk", torch.cross(c, g, dim=-1), self._moves)
+        force = torch.einsum("bsk,sj->bjk", g, self._moves)
+        grad = (a * (moment - torch.cross(o, force, dim=-1))).sum(-1)
+        return cost.reshape(B, -1).sum(-1).to(q.dtype), grad.reshape(B, n, J).to(q.dtype)
 
     def __call__(self, q: torch.Tensor) -> torch.Tensor:
-        """phi_o (B,) of trajectories q (B, n, 7)."""
-        B, n, _ = q.shape
-        c = self.kin.spheres(q.reshape(B * n, 7)).to(q.dtype)  # (Bn, S, 3)
-        reach = self.radius + self.margin
-        cost = torch.relu(reach - c[..., 2]) ** 2
-        if len(self.points):
-            d = torch.cdist(c.reshape(-1, 3), self.points).min(-1).values.reshape(c.shape[:2])
-            cost = cost + torch.relu(reach - d) ** 2
-        return cost.reshape(B, -1).sum(-1)
+        """phi_o (B,) of trajectories q (B, n, 7), differentiable in q."""
+        return _WithGrad.apply(q, self)
+
+
+class _WithGrad(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, q: torch.Tensor, cost: SphereCollision) -> torch.Tensor:
+        value, grad = cost.value_and_grad(q.detach())
+        ctx.save_for_backward(grad)
+        return value
+
+    @staticmethod
+    def backward(ctx, out: torch.Tensor):
+        grad, = ctx.saved_tensors
+        return out[:, None, None] * grad, None
