@@ -24,6 +24,19 @@ class StoreBusy(ResumeMismatch):
     """Another open store (in this or another process) is writing the same results folder."""
 
 
+def chosen_scenes(ids: list[int], only_scenes, error: type[HarnessError], where: str) -> tuple[list[int], list[int] | None]:
+    """The scene ids of a split (``ids``) that an evaluator scores: all of them, or those in
+    ``only_scenes`` (e.g. a validation set carved from ``train``), returned sorted beside them
+    for the results' metadata; an empty or foreign choice raises ``error``."""
+    if only_scenes is None:
+        return ids, None
+    only = sorted({int(i) for i in only_scenes})
+    missing = sorted(set(only) - set(ids))
+    if not only or missing:
+        raise error(f"only_scenes {missing or 'is empty'}: use scenes of {where}")
+    return [i for i in ids if i in only], only
+
+
 def mean_or_none(xs) -> float | None:
     """The mean of the values that are not None, or None when there are none."""
     xs = [x for x in xs if x is not None]

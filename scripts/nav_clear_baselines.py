@@ -4,7 +4,7 @@
     PYTHONPATH=scripts harness nav-eval --planner nav_clear_baselines:bc ...
 
 Each factory wraps a planner so that every waypoint it sends is moved off the obstacle points
-of the observed cloud by ``policies.nav.plan.clear_waypoint``, as ``NavDiffusionPlanner``'s
+of the observed cloud by ``policies.nav.plan.clear_sent``, as ``NavDiffusionPlanner``'s
 ``clear_steps`` does: the step is then not what separates the diffusion planner from them.
 """
 
@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness.api import MAX_STEP_M, ROBOT_RADIUS_M
+from harness.api import ROBOT_RADIUS_M
 from harness.nav.planners import L2NavPlanner
 from policies.nav.maps import SceneRaster
-from policies.nav.plan import clear_waypoint
+from policies.nav.plan import clear_sent
 
 
 class Cleared:
@@ -34,11 +34,9 @@ class Cleared:
 
     def act(self, obs: dict) -> np.ndarray:
         if self._points is None:
-            self._points = SceneRaster(np.asarray(obs["cloud"])).obstacles.numpy().astype(float)
-        here = np.asarray(obs["position"], float)
+            self._points = SceneRaster(np.asarray(obs["cloud"])).obstacles.numpy()
         w = np.asarray(self.inner.act(obs), float)
-        near = self._points[np.abs(self._points - here).max(-1) < MAX_STEP_M + self.reach_m]
-        return clear_waypoint(here, w, near, self.reach_m, self.clear_steps)
+        return clear_sent(np.asarray(obs["position"], float), w, self._points, self.reach_m, self.clear_steps)
 
 
 def l2(clear_steps: int = 40, clear_margin: float = 0.02) -> Cleared:

@@ -43,7 +43,7 @@ from harness.arm.execute import ExecConfig, Executor
 from harness.arm.planners import resolve_planner
 from harness.arm.scene import ArmModel
 from harness.parallel import LOCAL, Backend
-from harness.results import ResultStore, mean_or_none, write_json
+from harness.results import ResultStore, chosen_scenes, mean_or_none, write_json
 
 if TYPE_CHECKING:
     from harness.warp.sim import WarpConfig
@@ -189,13 +189,7 @@ def evaluate_planner(planner: str, scenes: str | Path, split: str, out: str | Pa
     spec = (planner, json.dumps(rebuild() if callable(rebuild) else options, sort_keys=True))
     root = Path(scenes).resolve()
     ds = load_dataset(root)
-    ids = scene_ids(root, split)
-    if only_scenes is not None:
-        only_scenes = sorted({int(i) for i in only_scenes})
-        missing = sorted(set(only_scenes) - set(ids))
-        if not only_scenes or missing:
-            raise DatasetError(f"only_scenes {missing or 'is empty'}: use scenes of split {split!r} of {root}")
-        ids = [i for i in ids if i in only_scenes]
+    ids, only_scenes = chosen_scenes(scene_ids(root, split), only_scenes, DatasetError, f"split {split!r} of {root}")
     ids = ids[:max_scenes]
     tasks = []
     for sid in ids:  # every file a worker will read is checked here, so a corrupt one exits 2 at once

@@ -28,7 +28,7 @@ from harness.nav.execute import NavConfig, NavExecutor
 from harness.nav.planners import resolve_nav_planner
 from harness.nav.robot import NavModel
 from harness.parallel import LOCAL, Backend
-from harness.results import ResultStore, mean_or_none, write_json
+from harness.results import ResultStore, chosen_scenes, mean_or_none, write_json
 
 SCENE_CHUNK = 25  # problems per task: a killed run loses at most this many rows per worker
 _WORKER: dict = {}
@@ -103,12 +103,7 @@ def evaluate_nav(planner: str, scenes: str | Path, split: str, out: str | Path, 
     spec = (planner, json.dumps(rebuild() if callable(rebuild) else options, sort_keys=True))
     root = Path(scenes).resolve()
     ds = load_dataset(root)
-    ids = scene_ids(root, split)
-    if only_scenes is not None:
-        missing = sorted(set(only_scenes) - set(ids))
-        if missing:
-            raise NavDatasetError(f"scenes {missing} are not in split {split!r} of {root}")
-        ids = [i for i in ids if i in set(only_scenes)]
+    ids, only_scenes = chosen_scenes(scene_ids(root, split), only_scenes, NavDatasetError, f"split {split!r} of {root}")
     tasks = []
     for sid in ids[:max_scenes]:  # every file a worker reads is checked here: corrupt exits 2
         episodes = load_episodes(root, sid)
@@ -124,7 +119,7 @@ def evaluate_nav(planner: str, scenes: str | Path, split: str, out: str | Path, 
             **({"planner_identity": identity} if identity is not None else {}), "scenes": str(root),
             "dataset": ds["meta"], "split": split, "problems_per_scene": problems_per_scene,
             **({"max_scenes": max_scenes} if max_scenes else {}),
-            **({"only_scenes": sorted(only_scenes)} if only_scenes is not None else {}), "config": config.to_dict()}
+            **({"only_scenes": only_scenes} if only_scenes is not None else {}), "config": config.to_dict()}
     with ResultStore(out, "episodes.jsonl", meta) as store:
         todo = [t for t in tasks if f"{t[0]:04d}/{t[1]:03d}" not in store]
         chunks: list[tuple] = []

@@ -93,6 +93,13 @@ def clear_waypoint(position: np.ndarray, waypoint: np.ndarray, points: np.ndarra
     return w
 
 
+def clear_sent(position: np.ndarray, waypoint: np.ndarray, obstacles: np.ndarray, reach_m: float,
+               steps: int) -> np.ndarray:
+    """``clear_waypoint`` against the obstacle points (P, 2) that a step can reach."""
+    near = obstacles[np.abs(obstacles - position).max(-1) < MAX_STEP_M + reach_m]
+    return clear_waypoint(position, waypoint, near.astype(float), reach_m, steps)
+
+
 def _cap(position: np.ndarray, target: np.ndarray) -> np.ndarray:
     d = target - position
     n = float(np.hypot(*d))
@@ -212,9 +219,7 @@ class NavDiffusionPlanner(_Recorder):
         here = np.asarray(obs["position"], float)
         w = _cap(here, self._plan[i].double().numpy())
         if self.clear_steps:
-            pts = self._raster.obstacles.numpy()
-            near = pts[np.abs(pts - here).max(-1) < MAX_STEP_M + self.clear_reach_m]
-            w = clear_waypoint(here, w, near.astype(float), self.clear_reach_m, self.clear_steps)
+            w = clear_sent(here, w, self._raster.obstacles.numpy(), self.clear_reach_m, self.clear_steps)
         return w
 
 
