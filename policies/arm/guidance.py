@@ -27,7 +27,7 @@ from typing import Callable
 import numpy as np
 import torch
 
-from policies.common.kinematics import _HINGE, ArmKinematics
+from policies.common.kinematics import ArmKinematics
 from policies.common.networks import farthest_points
 
 D_MIN = 0.1  # rad, L1 over the 7 joints
@@ -73,30 +73,8 @@ class SphereCollision:
         self.kin, self.margin = kin, margin
         self.points = pts[farthest_points(pts, min(n_points, len(pts)))] if len(pts) else torch.zeros(0, 3)
         self.radius = kin.sphere_radius.to(torch.float32)
-        self._hinges(kin)
-
-    def _hinges(self, kin: ArmKinematics) -> None:
-        n_joints = len(kin.desc.joint_ids)
-        slot, axis, anchor = [0] * n_joints, [None] * n_joints, [None] * n_joints
-        for i, joints in enumerate(kin._joints):
-            for kind, k, _, anchor_local, axis_local, _, _ in joints:
-                if k is not None:
-                    if kind != _HINGE:
-                        raise ValueError("the arm's collision gradient assumes hinge joints")
-                    slot[k], axis[k] = i, axis_local
-                    anchor[k] = anchor_local if anchor_local is not None else torch.zeros(3, dtype=kin.dtype)
-
-        def ancestors(i: int) -> set[int]:
-            out = set()
-            while i >= 0:
-                out.add(i)
-                i = kin._parent[i]
-            return out
-
-        self._joint_slot = torch.as_tensor(slot)
-        self._axis, self._anchor = torch.stack(axis).float(), torch.stack(anchor).float()
-        self._moves = torch.tensor([[slot[j] in ancestors(int(s)) for j in range(n_joints)] for s in kin.sphere_slot],
-                                   dtype=torch.float32)  # (S, J): joint j moves sphere s
+        self._joint_slot, axis, anchor, moves = kin.hinges()
+        self._axis, self._anchor, self._moves = axis.float(), anchor.float(), moves.float()
 
     @torch.no_grad()
     def value_and_grad(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -104,8 +82,7 @@ class SphereCollision:
         B, n, J = q.shape
         ps, Rs = self.kin.bodies_world(q.reshape(B * n, J))
         ps, Rs = ps.float(), Rs.float()
-        s = self.kin.sphere_slot
-        c = ps[:, s] + (Rs[:, s] @ self.kin.sphere_local.float()[None, :, :, None])[..., 0]  # (Bn, S, 3)
+        c = self.kin.spheres_at(ps, Rs)  # (Bn, S, 3)
         reach = self.radius + self.margin
         low = torch.relu(reach - c[..., 2])
         cost = low ** 2

@@ -201,6 +201,35 @@ class ArmKinematics(TreeKinematics):
 
     def spheres(self, q: torch.Tensor) -> torch.Tensor:
         """Collision-sphere centres (B, S, 3) in the scene frame; radii in ``sphere_radius``."""
-        ps, Rs = self.bodies_world(q)
+        return self.spheres_at(*self.bodies_world(q))
+
+    def spheres_at(self, ps: torch.Tensor, Rs: torch.Tensor) -> torch.Tensor:
+        """Sphere centres (B, S, 3) from body poses ``bodies_world`` gave."""
         s = self.sphere_slot
-        return ps[:, s] + (Rs[:, s] @ self.sphere_local[None, :, :, None])[..., 0]
+        return ps[:, s] + (Rs[:, s] @ self.sphere_local.to(Rs.dtype)[None, :, :, None])[..., 0]
+
+    def hinges(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """For the joint vector's hinges: each one's body slot (J,), axis and anchor in that
+        body's frame (J, 3) (the world axis of hinge j is R_b axis_j, through p_b + R_b anchor_j),
+        and which hinges move which sphere (S, J) (the hinge's body is the sphere's or an
+        ancestor of it)."""
+        n = len(self.desc.joint_ids)
+        slot, axis, anchor = [0] * n, [None] * n, [None] * n
+        for i, joints in enumerate(self._joints):
+            for kind, k, _, anchor_local, axis_local, _, _ in joints:
+                if k is not None:
+                    if kind != _HINGE:
+                        raise ValueError("the arm's joints must be hinges")
+                    slot[k], axis[k] = i, axis_local
+                    anchor[k] = anchor_local if anchor_local is not None else torch.zeros(3, dtype=self.dtype)
+
+        def chain(i: int) -> set[int]:
+            out = set()
+            while i >= 0:
+                out.add(i)
+                i = self._parent[i]
+            return out
+
+        moves = torch.tensor([[slot[j] in chain(int(s)) for j in range(n)] for s in self.sphere_slot],
+                             dtype=self.dtype)
+        return torch.as_tensor(slot), torch.stack(axis), torch.stack(anchor), moves
