@@ -15,7 +15,7 @@ from harness.nav.execute import NavConfig
 from harness.nav.occupancy import Occupancy
 from harness.nav.scene import ROBOT_RADIUS_M
 from policies.common import checkpoint
-from policies.nav.maps import CELL_M, MAP_CELLS, SceneRaster, crop_one
+from policies.nav.maps import CELL_M, MAP_CELLS, MapView, SceneRaster, crop_one
 from policies.nav.models import NavBCConfig, NavDiffusionConfig
 from policies.nav.plan import NavDiffusionPlanner, clear_waypoint, collision_cost, exp_inv_l1
 from policies.nav.train import train
@@ -55,6 +55,46 @@ def test_the_map_from_the_cloud_agrees_with_the_occupancy_grid_from_the_geometry
     agree = (got.ravel() == near)[inside]
     assert agree.mean() > 0.9, agree.mean()
     assert occ.free()[occ.cell(here[None])][0]
+
+
+def test_the_coarse_map_is_the_block_mean_of_the_raster_and_the_goal_channel_peaks_at_the_goal(navset):
+    ep = load_episodes(navset, 0)[0]
+    raster = SceneRaster(ep.cloud)
+    grid = raster.grid[0, 0].numpy()
+    lo = raster.lo.numpy()
+    cell = 0.4
+    # a centre on a block corner of the raster, so each coarse cell is 4 x 4 whole raster cells
+    here = lo + np.array([60, 60]) * CELL_M
+    view = MapView(coarse_cell_m=cell, goal=True)
+    goal = here + np.array([1.3, -2.1])
+    maps = view.read([raster], torch.as_tensor(here, dtype=torch.float32)[None],
+                     torch.as_tensor(goal, dtype=torch.float32)[None])[0].numpy()
+    assert maps.shape == (4, MAP_CELLS, MAP_CELLS)
+    # the coarse cell (row r, col c) covers raster rows 60 - 96 + 4 r .. + 4, cols likewise
+    r0 = 60 - MAP_CELLS * 2
+    for r, c in ((30, 20), (24, 24), (40, 7), (5, 44)):
+        rows = slice(r0 + 4 * r, r0 + 4 * r + 4)
+        cols = slice(r0 + 4 * c, r0 + 4 * c + 4)
+        block = grid[rows, cols] if r0 + 4 * r >= 0 and r0 + 4 * c >= 0 else np.ones((4, 4))
+        assert maps[2, r, c] == pytest.approx(block.mean(), abs=1e-5), (r, c)
+    for channel, cell_m in ((1, CELL_M), (3, cell)):
+        r, c = np.unravel_index(np.argmax(maps[channel]), maps[channel].shape)
+        centre = here - MAP_CELLS * cell_m / 2 + (np.array([c, r]) + 0.5) * cell_m
+        assert np.abs(centre - goal).max() <= cell_m / 2 + 1e-6
+        assert maps[channel].max() == pytest.approx(np.exp(-np.sum((centre - goal) ** 2) / (2 * cell_m ** 2)), rel=1e-4)
+    # the default view is the local map alone, as the shipped checkpoints read it
+    plain = MapView().read([raster], torch.as_tensor(here, dtype=torch.float32)[None], torch.zeros(1, 2))
+    assert torch.equal(plain[0, 0], torch.as_tensor(maps[0]))
+
+
+def test_a_model_with_the_coarse_view_trains_and_plans(navset, tmp_path):
+    cfg = NavDiffusionConfig(horizon=16, chunk=4, width=32, layers=1, heads=2, T=10, coarse_cell_m=0.4, goal_map=True)
+    train("nav-diffusion", navset, tmp_path / "v.pt", cfg, steps=20, batch=16, lr=3e-3, progress=False, val_scenes=1)
+    opts = {"checkpoint": str(tmp_path / "v.pt"), "fixed_frames": 4, "ddim_steps": 3, "collision_points": 256}
+    s = evaluate_nav("diffusion", navset, "test", tmp_path / "e", problems_per_scene=1, progress=False,
+                     planner_options=opts, config=NavConfig(max_steps=8))
+    assert s["n_problems"] == 1 and s["n_invalid"] == 0 and s["mean_steps"] >= 1
+    assert NavDiffusionPlanner(str(tmp_path / "v.pt")).model.maps.coarse is not None
 
 
 def test_the_collision_objective_is_zero_on_expert_paths_and_large_inside_furniture(navset):

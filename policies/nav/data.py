@@ -5,7 +5,7 @@ scene's row, and each scene's ``SceneRaster`` (from its cloud, as the planner bu
 observation). A window at current frame s of a path (0 <= s < L - 1) with k history frames is
 frames s - k + 1 .. s - k + H, clamped to the path: the history before the start repeats the
 start (as the executor pads it), the future past the target repeats the target. ``batch`` draws
-paths uniformly, then s and k, and crops each window's map at frame s.
+paths uniformly, then s and k, and reads each window's maps (``view``) at frame s.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from harness.api import NavDatasetError, load_nav_paths, load_nav_scene, nav_scene_ids
-from policies.nav.maps import SceneRaster, crop
+from policies.nav.maps import MapView, SceneRaster
 
 
 @dataclass
@@ -64,7 +64,8 @@ class NavPaths:
                            for a, b in zip(self.offsets[:-1].tolist(), self.offsets[1:].tolist())])
         return {"step_std": steps.std(0), "first_std": steps.std(0) * 8}
 
-    def batch(self, size: int, generator: torch.Generator, horizon: int, fixed: tuple[int, int]):
+    def batch(self, size: int, generator: torch.Generator, horizon: int, fixed: tuple[int, int],
+              view: MapView = MapView()):
         paths = torch.randint(0, self.n_paths, (size,), generator=generator)
         start, length = self.offsets[paths], self.offsets[paths + 1] - self.offsets[paths]
         s = (torch.rand(size, generator=generator) * (length - 1)).long()
@@ -74,6 +75,5 @@ class NavPaths:
         traj = self.waypoints[start[:, None] + idx]
         goal = self.waypoints[start + length - 1]
         rows = self.scene_of[paths].tolist()
-        maps = torch.cat([crop(self.rasters[r].grid, self.rasters[r].lo[None], self.rasters[r].extent[None],
-                               self.waypoints[start[i] + s[i]][None]) for i, r in enumerate(rows)])
+        maps = view.read([self.rasters[r] for r in rows], self.waypoints[start + s], goal)
         return traj, goal, k, maps

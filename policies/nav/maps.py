@@ -6,9 +6,17 @@ binned into a global raster of ``CELL_M`` cells (1 where a cell holds an obstacl
 1 outside the cloud's extent), once per scene. Each window or planning step reads a
 ``MAP_CELLS`` x ``MAP_CELLS`` crop centred on the robot (bilinear, ``grid_sample``), so the
 model works in the robot's frame, translated, not turned: the map's x and y are the world's.
+
+A ``MapView`` can add to that local map a coarse one (``coarse_cell_m`` cells, the same
+``MAP_CELLS`` square around the robot: at 0.4 m, 19.2 m, the whole of a 10 m floor plan from
+anywhere in it, as the paper's encoder sees the whole scene's cloud), and to each map a goal
+channel: exp(-|x - G|^2 / (2 s^2)) at each cell centre x, s the map's cell size, so the goal
+lies on the same grid as the walls around it.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -22,7 +30,7 @@ PAD_CELLS = 40  # the global raster extends this far past the cloud (outside: oc
 
 
 class SceneRaster:
-    """A cloud's obstacle points binned on a global grid; ``crop`` reads maps around positions."""
+    """A cloud's obstacle points binned on a global grid; ``crop_one`` reads maps around positions."""
 
     def __init__(self, cloud: np.ndarray):
         pts = np.asarray(cloud, np.float32)
@@ -42,31 +50,93 @@ class SceneRaster:
         self.lo = torch.as_tensor(lo, dtype=torch.float32)
         self.extent = torch.as_tensor(shape * CELL_M, dtype=torch.float32)
         self.obstacles = torch.as_tensor(obstacle)
+        self._pooled: dict[int, tuple[torch.Tensor, torch.Tensor]] = {1: (self.grid, self.extent)}
+
+    def pooled(self, factor: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """The grid averaged over ``factor`` x ``factor`` blocks (padded with occupied cells to
+        a whole number of blocks), and its extent in metres; cached."""
+        if factor not in self._pooled:
+            rows, cols = self.grid.shape[-2:]
+            pad = (0, -cols % factor, 0, -rows % factor)
+            grid = F.avg_pool2d(F.pad(self.grid, pad, value=1.0), factor)
+            self._pooled[factor] = grid, torch.tensor([grid.shape[-1], grid.shape[-2]], dtype=torch.float32) * factor * CELL_M
+        return self._pooled[factor]
 
 
-def crop(grids: torch.Tensor, los: torch.Tensor, extents: torch.Tensor, centers: torch.Tensor) -> torch.Tensor:
-    """Maps (B, 1, MAP_CELLS, MAP_CELLS) around ``centers`` (B, 2), from each row's raster
-    ``grids`` (B, 1, R, C) with origins ``los`` (B, 2) and sizes ``extents`` (B, 2)."""
-    half = MAP_CELLS * CELL_M / 2
-    offs = (torch.arange(MAP_CELLS, dtype=torch.float32) + 0.5) * CELL_M - half
+def _cell_centres(centers: torch.Tensor, cell_m: float) -> torch.Tensor:
+    """(B, M, M, 2): the world points of the cell centres of maps around ``centers`` (B, 2)."""
+    half = MAP_CELLS * cell_m / 2
+    offs = (torch.arange(MAP_CELLS, dtype=torch.float32) + 0.5) * cell_m - half
     gy, gx = torch.meshgrid(offs, offs, indexing="ij")
-    xy = torch.stack([gx, gy], -1)[None] + centers[:, None, None]  # (B, M, M, 2) world points
+    return torch.stack([gx, gy], -1)[None] + centers[:, None, None]
+
+
+def crop(grids: torch.Tensor, los: torch.Tensor, extents: torch.Tensor, centers: torch.Tensor,
+         cell_m: float = CELL_M) -> torch.Tensor:
+    """Maps (B, 1, MAP_CELLS, MAP_CELLS) of ``cell_m`` cells around ``centers`` (B, 2), from each
+    row's raster ``grids`` (B, 1, R, C) with origins ``los`` (B, 2) and sizes ``extents`` (B, 2)."""
+    xy = _cell_centres(centers, cell_m)
     norm = (xy - los[:, None, None]) / extents[:, None, None] * 2 - 1
     return F.grid_sample(grids, norm.to(grids.dtype), mode="bilinear", padding_mode="border", align_corners=False)
 
 
-def crop_one(raster: SceneRaster, centers: torch.Tensor) -> torch.Tensor:
+def crop_one(raster: SceneRaster, centers: torch.Tensor, cell_m: float = CELL_M) -> torch.Tensor:
+    """Maps around ``centers`` (B, 2) of one raster; coarser cells than the raster's read its
+    area-pooled copy (``SceneRaster.pooled``)."""
     B = centers.shape[0]
-    return crop(raster.grid.expand(B, -1, -1, -1), raster.lo.expand(B, 2), raster.extent.expand(B, 2), centers)
+    grid, extent = raster.pooled(max(1, int(round(cell_m / CELL_M))))
+    return crop(grid.expand(B, -1, -1, -1), raster.lo.expand(B, 2), extent.expand(B, 2), centers, cell_m)
+
+
+def goal_channel(centers: torch.Tensor, goals: torch.Tensor, cell_m: float = CELL_M) -> torch.Tensor:
+    """(B, 1, MAP_CELLS, MAP_CELLS): exp(-|x - G|^2 / (2 cell_m^2)) over the cell centres x of
+    maps around ``centers`` (B, 2), for goals ``goals`` (B, 2)."""
+    xy = _cell_centres(centers, cell_m)
+    d2 = ((xy - goals[:, None, None]) ** 2).sum(-1)
+    return torch.exp(-d2 / (2 * cell_m ** 2))[:, None]
+
+
+@dataclass(frozen=True)
+class MapView:
+    """What a model reads of the scene: the local map, optionally a coarse map around it, and
+    optionally a goal channel beside each; ``read`` stacks them as (B, channels, M, M)."""
+
+    coarse_cell_m: float = 0.0  # 0: no coarse map
+    goal: bool = False
+
+    def __post_init__(self):
+        if self.coarse_cell_m < 0:
+            raise ValueError(f"coarse_cell_m must be >= 0, not {self.coarse_cell_m}")
+
+    @property
+    def scales_m(self) -> tuple[float, ...]:
+        return (CELL_M, self.coarse_cell_m) if self.coarse_cell_m else (CELL_M,)
+
+    @property
+    def channels_per_scale(self) -> int:
+        return 2 if self.goal else 1
+
+    def read(self, rasters: list[SceneRaster], centers: torch.Tensor, goals: torch.Tensor) -> torch.Tensor:
+        """Maps (B, channels, M, M) at ``centers`` (B, 2), row i from ``rasters[i]`` (or all from
+        ``rasters[0]`` when it is the only one)."""
+        out = []
+        for cell_m in self.scales_m:
+            if len(rasters) == 1:
+                out.append(crop_one(rasters[0], centers, cell_m))
+            else:
+                out.append(torch.cat([crop_one(r, c[None], cell_m) for r, c in zip(rasters, centers)]))
+            if self.goal:
+                out.append(goal_channel(centers, goals, cell_m))
+        return torch.cat(out, 1)
 
 
 class MapEncoder(nn.Module):
-    """A small CNN: the map (B, 1, 48, 48) -> tokens (B, 36, W), a 6 x 6 grid with position embeddings."""
+    """A small CNN: a map (B, C, 48, 48) -> tokens (B, 36, W), a 6 x 6 grid with position embeddings."""
 
-    def __init__(self, width: int = 128):
+    def __init__(self, width: int = 128, channels: int = 1):
         super().__init__()
         self.net = nn.Sequential(
-            nn.Conv2d(1, 16, 3, 2, 1), nn.GELU(),    # 24
+            nn.Conv2d(channels, 16, 3, 2, 1), nn.GELU(),    # 24
             nn.Conv2d(16, 32, 3, 2, 1), nn.GELU(),   # 12
             nn.Conv2d(32, 64, 3, 2, 1), nn.GELU())   # 6
         self.proj = nn.Linear(64, width)
@@ -76,3 +146,26 @@ class MapEncoder(nn.Module):
     def forward(self, maps: torch.Tensor) -> torch.Tensor:
         h = self.net(maps)  # (B, 64, 6, 6)
         return self.proj(h.flatten(2).transpose(1, 2)) + self.pos
+
+
+class ViewEncoder(nn.Module):
+    """A ``MapView``'s maps (B, channels, M, M) -> tokens (B, 36 x scales, W): one ``MapEncoder`` per scale."""
+
+    def __init__(self, view: MapView, width: int):
+        super().__init__()
+        self.view = view
+        c = view.channels_per_scale
+        self.local = MapEncoder(width, c)
+        self.coarse = MapEncoder(width, c) if view.coarse_cell_m else None
+
+    def forward(self, maps: torch.Tensor) -> torch.Tensor:
+        c = self.view.channels_per_scale
+        tokens = self.local(maps[:, :c])
+        if self.coarse is not None:
+            tokens = torch.cat([tokens, self.coarse(maps[:, c:2 * c])], 1)
+        return tokens
+
+
+def encoder_for(view: MapView, width: int) -> nn.Module:
+    """The plain ``MapEncoder`` for the default view (the shipped checkpoints' weights), else a ``ViewEncoder``."""
+    return MapEncoder(width) if view == MapView() else ViewEncoder(view, width)

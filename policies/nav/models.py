@@ -1,7 +1,8 @@
 """The navigation planners' models: SceneDiffuser's trajectory diffusion on 2-D paths, and BC.
 
-Both read the robot's egocentric map (``policies.nav.maps``: 4.8 m around it, from the cloud)
-and the target, and work in the robot's frame, translated to the current position c.
+Both read the robot's egocentric map (``policies.nav.maps``: 4.8 m around it, from the cloud;
+with the config's ``coarse_cell_m`` a coarse map of the whole floor beside it, and with
+``goal_map`` the goal drawn on each) and the target, and work in the robot's frame, translated to the current position c.
 
 ``NavDiffusion``: a trajectory tau is H frames of (x, y). The model works on
 
@@ -34,7 +35,7 @@ from policies.common import checkpoint
 from policies.common.diffusion import eps_loss, make_schedule, sample_ddim, sample_ddpm
 from policies.common.networks import TrajectoryDenoiser, _Layer
 from policies.common.traced import sampling_eps
-from policies.nav.maps import MapEncoder
+from policies.nav.maps import MapView, encoder_for
 
 GOAL_SCALE_M = 3.0
 
@@ -54,16 +55,22 @@ class NavDiffusionConfig:
     heads: int = 4
     schedule: str = "cosine"
     T: int = 30
+    coarse_cell_m: float = 0.0  # > 0: a coarse map of this cell size beside the local one
+    goal_map: bool = False  # a goal channel beside each map
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    @property
+    def view(self) -> MapView:
+        return MapView(self.coarse_cell_m, self.goal_map)
 
 
 class NavDiffusion(nn.Module):
     def __init__(self, config: NavDiffusionConfig, step_std: np.ndarray, first_std: np.ndarray):
         super().__init__()
         self.config = config
-        self.maps = MapEncoder(config.width)
+        self.maps = encoder_for(config.view, config.width)
         self.denoiser = TrajectoryDenoiser(config.horizon, 2, config.width, config.layers, config.heads, 0,
                                            config.chunk, goal_dim=4)
         self.schedule = make_schedule(config.schedule, config.T)
@@ -142,9 +149,15 @@ class NavBCConfig:
     width: int = 128
     layers: int = 3
     heads: int = 4
+    coarse_cell_m: float = 0.0
+    goal_map: bool = False
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    @property
+    def view(self) -> MapView:
+        return MapView(self.coarse_cell_m, self.goal_map)
 
     @property
     def horizon(self) -> int:
@@ -155,7 +168,7 @@ class NavBC(nn.Module):
     def __init__(self, config: NavBCConfig, step_std: np.ndarray, first_std: np.ndarray):
         super().__init__()
         self.config = config
-        self.maps = MapEncoder(config.width)
+        self.maps = encoder_for(config.view, config.width)
         self.query = nn.Sequential(nn.Linear(2 * config.history + 4, config.width), nn.GELU(),
                                    nn.Linear(config.width, config.width))
         self.layers = nn.ModuleList(_Layer(config.width, config.heads, cross=True) for _ in range(config.layers))

@@ -40,7 +40,7 @@ from harness.api import MAX_STEP_M, ROBOT_RADIUS_M
 from policies.common import checkpoint
 from policies.common.diffusion import Guidance
 from policies.common.traced import SharesModelOnCopy
-from policies.nav.maps import CELL_M, MAP_CELLS, SceneRaster, crop_one
+from policies.nav.maps import CELL_M, MAP_CELLS, SceneRaster
 from policies.nav.models import build
 
 KINDS = {"diffusion": "nav-diffusion", "bc": "nav-bc"}
@@ -134,8 +134,9 @@ class _Recorder(SharesModelOnCopy):
         h = self._p[-k:]
         return torch.as_tensor(np.stack([h[0]] * (k - len(h)) + h), dtype=torch.float32)
 
-    def map_here(self) -> torch.Tensor:
-        return crop_one(self._raster, torch.as_tensor(self._p[-1], dtype=torch.float32)[None])
+    def map_here(self, goal: np.ndarray) -> torch.Tensor:
+        here = torch.as_tensor(self._p[-1], dtype=torch.float32)[None]
+        return self.model.config.view.read([self._raster], here, torch.as_tensor(goal, dtype=torch.float32)[None])
 
 
 class NavDiffusionPlanner(_Recorder):
@@ -211,7 +212,7 @@ class NavDiffusionPlanner(_Recorder):
         step = int(obs["step"])
         if self._plan is None or step - self._plan_step >= self.replan_every:
             goal = torch.as_tensor(np.asarray(obs["target"]), dtype=torch.float32)
-            plans = self.model.sample(self.map_here(), goal, self.history(self.k), self.samples, self.generator,
+            plans = self.model.sample(self.map_here(obs["target"]), goal, self.history(self.k), self.samples, self.generator,
                                       self.ddim_steps, self._guidance(goal))
             self._plan = self._pick(plans, goal)
             self._plan_step = step
@@ -234,5 +235,5 @@ class NavBCPlanner(_Recorder):
     def act(self, obs: dict) -> np.ndarray:
         self._observe(obs)
         goal = torch.as_tensor(np.asarray(obs["target"]), dtype=torch.float32)
-        nxt = self.model.act(self.map_here(), goal, self.history(self.model.config.history))
+        nxt = self.model.act(self.map_here(obs["target"]), goal, self.history(self.model.config.history))
         return _cap(np.asarray(obs["position"], float), nxt.double().numpy())

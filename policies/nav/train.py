@@ -47,7 +47,7 @@ def train(kind: str, scenes: str | Path, out: str | Path, config=None, steps: in
     fixed = (1, model.horizon - 1) if kind == "nav-diffusion" else (config.history, config.history)
 
     def batch_loss(gen: torch.Generator) -> torch.Tensor:
-        traj, goal, k, maps = data.batch(batch, gen, model.horizon, fixed)
+        traj, goal, k, maps = data.batch(batch, gen, model.horizon, fixed, config.view)
         return model.loss(traj, goal, k, maps, gen)
 
     options = {"lr": lr, "batch": batch, "lr_decay": lr_decay, "ema": ema,
@@ -57,6 +57,14 @@ def train(kind: str, scenes: str | Path, out: str | Path, config=None, steps: in
                     "train_scenes": train_ids, "val_scenes": val_ids})
     return fit(model, batch_loss, run, steps=steps, minutes=minutes, lr=lr, lr_decay=lr_decay, ema=ema, seed=seed,
                save_every=save_every, progress=progress)
+
+
+def _flag(text: str) -> bool:
+    if text.lower() in ("1", "true", "yes"):
+        return True
+    if text.lower() in ("0", "false", "no"):
+        return False
+    raise argparse.ArgumentTypeError(f"{text!r} is not a yes/no value (use 1 or 0)")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -79,7 +87,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--save-every", type=int, default=250)
     ap.add_argument("--quiet", action="store_true")
     for f in fields(config_cls):
-        ap.add_argument(f"--{f.name.replace('_', '-')}", default=f.default, type=type(f.default))
+        ap.add_argument(f"--{f.name.replace('_', '-')}", default=f.default,
+                        type=_flag if isinstance(f.default, bool) else type(f.default))
     args = ap.parse_args(argv)
     for name in ("steps", "batch", "save_every"):
         if getattr(args, name) < 1:
