@@ -227,6 +227,6 @@ def test_the_shipped_models_beat_their_architectures_with_random_weights(navset)
         for model in (shipped, random):
             g = torch.Generator().manual_seed(1)
             with torch.no_grad():
-                losses.append(np.mean([float(model.loss(*data.batch(64, g, model.horizon, fixed), g))
+                losses.append(np.mean([float(model.loss(*data.batch(64, g, model.horizon, fixed, model.config.view), g))
                                        for _ in range(4)]))
         assert losses[0] < 0.5 * losses[1], (name, losses)

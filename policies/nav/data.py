@@ -64,8 +64,7 @@ class NavPaths:
                            for a, b in zip(self.offsets[:-1].tolist(), self.offsets[1:].tolist())])
         return {"step_std": steps.std(0), "first_std": steps.std(0) * 8}
 
-    def batch(self, size: int, generator: torch.Generator, horizon: int, fixed: tuple[int, int],
-              view: MapView = MapView()):
+    def batch(self, size: int, generator: torch.Generator, horizon: int, fixed: tuple[int, int], view: MapView):
         paths = torch.randint(0, self.n_paths, (size,), generator=generator)
         start, length = self.offsets[paths], self.offsets[paths + 1] - self.offsets[paths]
         s = (torch.rand(size, generator=generator) * (length - 1)).long()
