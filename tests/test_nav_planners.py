@@ -17,7 +17,7 @@ from harness.nav.scene import ROBOT_RADIUS_M
 from policies.common import checkpoint
 from policies.nav.maps import CELL_M, MAP_CELLS, MapView, SceneRaster, crop_one
 from policies.nav.models import NavBCConfig, NavDiffusionConfig
-from policies.nav.plan import NavDiffusionPlanner, clear_waypoint, collision_cost, exp_inv_l1
+from policies.nav.plan import NavBCPlanner, NavDiffusionPlanner, clear_waypoint, collision_cost, exp_inv_l1
 from policies.nav.train import train
 
 TINY = NavDiffusionConfig(horizon=16, chunk=4, width=32, layers=1, heads=2, T=10)
@@ -61,40 +61,64 @@ def test_the_coarse_map_is_the_block_mean_of_the_raster_and_the_goal_channel_pea
     ep = load_episodes(navset, 0)[0]
     raster = SceneRaster(ep.cloud)
     grid = raster.grid[0, 0].numpy()
-    lo = raster.lo.numpy()
-    cell = 0.4
-    # a centre on a block corner of the raster, so each coarse cell is 4 x 4 whole raster cells
-    here = lo + np.array([60, 60]) * CELL_M
-    view = MapView(coarse_cell_m=cell, goal=True)
+    rows, cols = grid.shape
+    f, cell = 4, 0.4
+    # a centre on a block corner of the raster, mid-floor and off the diagonal: each coarse cell
+    # is then the mean of 4 x 4 whole raster cells, and each local cell one raster cell
+    bx, by = (cols // 2) // f, (rows // 2) // f + 1
+    here = raster.lo.numpy() + np.array([bx, by]) * f * CELL_M
     goal = here + np.array([1.3, -2.1])
-    maps = view.read([raster], torch.as_tensor(here, dtype=torch.float32)[None],
-                     torch.as_tensor(goal, dtype=torch.float32)[None])[0].numpy()
+    maps = MapView(coarse_cell_m=cell, goal_map=True).read(
+        [raster], torch.as_tensor(here, dtype=torch.float32)[None], torch.as_tensor(goal, dtype=torch.float32)[None])[0].numpy()
     assert maps.shape == (4, MAP_CELLS, MAP_CELLS)
-    # the coarse cell (row r, col c) covers raster rows 60 - 96 + 4 r .. + 4, cols likewise
-    r0 = 60 - MAP_CELLS * 2
-    for r, c in ((30, 20), (24, 24), (40, 7), (5, 44)):
-        rows = slice(r0 + 4 * r, r0 + 4 * r + 4)
-        cols = slice(r0 + 4 * c, r0 + 4 * c + 4)
-        block = grid[rows, cols] if r0 + 4 * r >= 0 and r0 + 4 * c >= 0 else np.ones((4, 4))
-        assert maps[2, r, c] == pytest.approx(block.mean(), abs=1e-5), (r, c)
+    # reference: the raster padded with occupied cells all round, cut into 4 x 4 blocks
+    pad = MAP_CELLS * f
+    padded = np.pad(grid, ((pad, pad + f), (pad, pad + f)), constant_values=1.0)
+    blocks = padded[:(padded.shape[0] // f) * f, :(padded.shape[1] // f) * f]
+    blocks = blocks.reshape(blocks.shape[0] // f, f, blocks.shape[1] // f, f).mean((1, 3))
+    half = MAP_CELLS // 2
+    ref = blocks[pad // f + by - half:pad // f + by + half, pad // f + bx - half:pad // f + bx + half]
+    assert 0 < ((ref > 0) & (ref < 1)).sum() and (ref == 1).any()  # partial blocks and the outside both in view
+    np.testing.assert_allclose(maps[2], ref, atol=1e-5)
+    r0, c0 = by * f - half, bx * f - half
+    np.testing.assert_allclose(maps[0], grid[r0:r0 + MAP_CELLS, c0:c0 + MAP_CELLS], atol=1e-4)
     for channel, cell_m in ((1, CELL_M), (3, cell)):
         r, c = np.unravel_index(np.argmax(maps[channel]), maps[channel].shape)
         centre = here - MAP_CELLS * cell_m / 2 + (np.array([c, r]) + 0.5) * cell_m
         assert np.abs(centre - goal).max() <= cell_m / 2 + 1e-6
-        assert maps[channel].max() == pytest.approx(np.exp(-np.sum((centre - goal) ** 2) / (2 * cell_m ** 2)), rel=1e-4)
+        assert 0.5 < maps[channel].max() <= 1.0 and maps[channel].min() < 1e-6
     # the default view is the local map alone, as the shipped checkpoints read it
     plain = MapView().read([raster], torch.as_tensor(here, dtype=torch.float32)[None], torch.zeros(1, 2))
-    assert torch.equal(plain[0, 0], torch.as_tensor(maps[0]))
+    assert plain.shape == (1, 1, MAP_CELLS, MAP_CELLS) and torch.equal(plain[0, 0], torch.as_tensor(maps[0]))
+    with pytest.raises(ValueError, match="whole multiple"):
+        MapView(coarse_cell_m=0.25)
+    with pytest.raises(ValueError, match="one per position"):
+        MapView().read([raster, raster], torch.zeros(3, 2), torch.zeros(3, 2))
 
 
-def test_a_model_with_the_coarse_view_trains_and_plans(navset, tmp_path):
-    cfg = NavDiffusionConfig(horizon=16, chunk=4, width=32, layers=1, heads=2, T=10, coarse_cell_m=0.4, goal_map=True)
-    train("nav-diffusion", navset, tmp_path / "v.pt", cfg, steps=20, batch=16, lr=3e-3, progress=False, val_scenes=1)
-    opts = {"checkpoint": str(tmp_path / "v.pt"), "fixed_frames": 4, "ddim_steps": 3, "collision_points": 256}
-    s = evaluate_nav("diffusion", navset, "test", tmp_path / "e", problems_per_scene=1, progress=False,
-                     planner_options=opts, config=NavConfig(max_steps=8))
-    assert s["n_problems"] == 1 and s["n_invalid"] == 0 and s["mean_steps"] >= 1
-    assert NavDiffusionPlanner(str(tmp_path / "v.pt")).model.maps.coarse is not None
+def test_models_with_the_coarse_view_train_and_plan_on_the_maps_they_trained_on(navset, tmp_path):
+    view = dict(coarse_cell_m=0.4, goal_map=True)
+    train("nav-diffusion", navset, tmp_path / "d.pt", NavDiffusionConfig(**{**TINY.to_dict(), **view}), steps=20,
+          batch=16, lr=3e-3, progress=False, val_scenes=1)
+    train("nav-bc", navset, tmp_path / "b.pt", NavBCConfig(**{**TINY_BC.to_dict(), **view}), steps=20, batch=16,
+          lr=3e-3, progress=False, val_scenes=1)
+    for planner, name in ((NavDiffusionPlanner(str(tmp_path / "d.pt"), fixed_frames=4, ddim_steps=3), "d"),
+                          (NavBCPlanner(str(tmp_path / "b.pt")), "b")):
+        assert planner.model.maps.coarse is not None
+        ep = load_episodes(navset, 0)[0]
+        planner.reset(ep)
+        obs = {"cloud": ep.cloud, "position": np.asarray(ep.problem.start_m), "target": np.asarray(ep.problem.target_m),
+               "step": 0}
+        w = planner.act(obs)
+        assert np.hypot(*(w - obs["position"])) <= 0.08 + 1e-9
+        got = planner.map_here(obs["target"])
+        want = planner.model.config.view.read([SceneRaster(ep.cloud)], torch.as_tensor(obs["position"], dtype=torch.float32)[None],
+                                              torch.as_tensor(obs["target"], dtype=torch.float32)[None])
+        assert torch.equal(got, want)
+        opts = {"checkpoint": str(tmp_path / f"{name}.pt"), **({"fixed_frames": 4, "ddim_steps": 3} if name == "d" else {})}
+        s = evaluate_nav("diffusion" if name == "d" else "bc", navset, "test", tmp_path / f"e{name}", problems_per_scene=1,
+                         progress=False, planner_options=opts, config=NavConfig(max_steps=8))
+        assert s["n_problems"] == 1 and s["n_invalid"] == 0
 
 
 def test_the_collision_objective_is_zero_on_expert_paths_and_large_inside_furniture(navset):

@@ -7,11 +7,14 @@ binned into a global raster of ``CELL_M`` cells (1 where a cell holds an obstacl
 ``MAP_CELLS`` x ``MAP_CELLS`` crop centred on the robot (bilinear, ``grid_sample``), so the
 model works in the robot's frame, translated, not turned: the map's x and y are the world's.
 
-A ``MapView`` can add to that local map a coarse one (``coarse_cell_m`` cells, the same
-``MAP_CELLS`` square around the robot: at 0.4 m, 19.2 m, the whole of a 10 m floor plan from
-anywhere in it, as the paper's encoder sees the whole scene's cloud), and to each map a goal
-channel: exp(-|x - G|^2 / (2 s^2)) at each cell centre x, s the map's cell size, so the goal
-lies on the same grid as the walls around it.
+A ``MapView`` can add to that local map a coarse one (``coarse_cell_m`` cells, a whole
+multiple of ``CELL_M``, the same ``MAP_CELLS`` square around the robot: at 0.4 m, 9.6 m either
+side, which holds every floor of the default nav-make set from anywhere in it, as the paper's
+encoder sees the whole scene's cloud), and to each map a goal channel: exp(-|x - G|^2 / (2 s^2))
+at each cell centre x, s the map's cell size, so the goal lies on the same grid as the walls
+around it. The coarse map reads the raster's block means (``SceneRaster.pooled``) bilinearly:
+where the robot sits on a block corner each cell is the mean over its area; elsewhere it is a
+blend of the neighbouring blocks' means.
 """
 
 from __future__ import annotations
@@ -59,22 +62,25 @@ class SceneRaster:
             rows, cols = self.grid.shape[-2:]
             pad = (0, -cols % factor, 0, -rows % factor)
             grid = F.avg_pool2d(F.pad(self.grid, pad, value=1.0), factor)
-            self._pooled[factor] = grid, torch.tensor([grid.shape[-1], grid.shape[-2]], dtype=torch.float32) * factor * CELL_M
+            cols_rows = torch.tensor([grid.shape[-1], grid.shape[-2]], dtype=torch.float32)
+            self._pooled[factor] = grid, cols_rows * factor * CELL_M
         return self._pooled[factor]
 
 
-def _cell_centres(centers: torch.Tensor, cell_m: float) -> torch.Tensor:
+def _cell_centres(centres: torch.Tensor, cell_m: float) -> torch.Tensor:
     """(B, M, M, 2): the world points of the cell centres of maps around ``centers`` (B, 2)."""
     half = MAP_CELLS * cell_m / 2
     offs = (torch.arange(MAP_CELLS, dtype=torch.float32) + 0.5) * cell_m - half
     gy, gx = torch.meshgrid(offs, offs, indexing="ij")
-    return torch.stack([gx, gy], -1)[None] + centers[:, None, None]
+    return torch.stack([gx, gy], -1)[None] + centres[:, None, None]
 
 
 def crop(grids: torch.Tensor, los: torch.Tensor, extents: torch.Tensor, centers: torch.Tensor,
          cell_m: float = CELL_M) -> torch.Tensor:
     """Maps (B, 1, MAP_CELLS, MAP_CELLS) of ``cell_m`` cells around ``centers`` (B, 2), from each
-    row's raster ``grids`` (B, 1, R, C) with origins ``los`` (B, 2) and sizes ``extents`` (B, 2)."""
+    row's raster ``grids`` (B, 1, R, C) with origins ``los`` (B, 2) and sizes ``extents`` (B, 2),
+    read bilinearly at the cell centres (grids coarser than ``cell_m`` are point-sampled: pool
+    them first, as ``crop_one`` does)."""
     xy = _cell_centres(centers, cell_m)
     norm = (xy - los[:, None, None]) / extents[:, None, None] * 2 - 1
     return F.grid_sample(grids, norm.to(grids.dtype), mode="bilinear", padding_mode="border", align_corners=False)
@@ -84,8 +90,16 @@ def crop_one(raster: SceneRaster, centers: torch.Tensor, cell_m: float = CELL_M)
     """Maps around ``centers`` (B, 2) of one raster; coarser cells than the raster's read its
     area-pooled copy (``SceneRaster.pooled``)."""
     B = centers.shape[0]
-    grid, extent = raster.pooled(max(1, int(round(cell_m / CELL_M))))
+    grid, extent = raster.pooled(pool_factor(cell_m))
     return crop(grid.expand(B, -1, -1, -1), raster.lo.expand(B, 2), extent.expand(B, 2), centers, cell_m)
+
+
+def pool_factor(cell_m: float) -> int:
+    """How many raster cells a side a map cell of ``cell_m`` spans; ``cell_m`` must be a whole multiple of CELL_M."""
+    factor = round(cell_m / CELL_M)
+    if factor < 1 or abs(factor * CELL_M - cell_m) > 1e-6:
+        raise ValueError(f"map cells of {cell_m} m: use a whole multiple of the raster's {CELL_M} m")
+    return factor
 
 
 def goal_channel(centers: torch.Tensor, goals: torch.Tensor, cell_m: float = CELL_M) -> torch.Tensor:
@@ -102,30 +116,36 @@ class MapView:
     optionally a goal channel beside each; ``read`` stacks them as (B, channels, M, M)."""
 
     coarse_cell_m: float = 0.0  # 0: no coarse map
-    goal: bool = False
+    goal_map: bool = False
 
     def __post_init__(self):
-        if self.coarse_cell_m < 0:
-            raise ValueError(f"coarse_cell_m must be >= 0, not {self.coarse_cell_m}")
+        if self.coarse_cell_m and (self.coarse_cell_m < 0 or pool_factor(self.coarse_cell_m) < 2):
+            raise ValueError(f"coarse_cell_m {self.coarse_cell_m}: use 0 (none) or a multiple of {CELL_M} m, "
+                             f"at least {2 * CELL_M} m")
 
     @property
     def scales_m(self) -> tuple[float, ...]:
+        """The cell sizes of the maps read, local first."""
         return (CELL_M, self.coarse_cell_m) if self.coarse_cell_m else (CELL_M,)
 
     @property
     def channels_per_scale(self) -> int:
-        return 2 if self.goal else 1
+        """Channels per map: the obstacles, and the goal with ``goal_map``."""
+        return 2 if self.goal_map else 1
 
     def read(self, rasters: list[SceneRaster], centers: torch.Tensor, goals: torch.Tensor) -> torch.Tensor:
         """Maps (B, channels, M, M) at ``centers`` (B, 2), row i from ``rasters[i]`` (or all from
-        ``rasters[0]`` when it is the only one)."""
+        ``rasters[0]`` when it is the only one). Channels, in order: for each of ``scales_m``,
+        the obstacles, then (``goal_map``) the goal."""
+        if len(rasters) not in (1, len(centers)):
+            raise ValueError(f"{len(rasters)} rasters for {len(centers)} positions: give one, or one per position")
         out = []
         for cell_m in self.scales_m:
             if len(rasters) == 1:
                 out.append(crop_one(rasters[0], centers, cell_m))
             else:
                 out.append(torch.cat([crop_one(r, c[None], cell_m) for r, c in zip(rasters, centers)]))
-            if self.goal:
+            if self.goal_map:
                 out.append(goal_channel(centers, goals, cell_m))
         return torch.cat(out, 1)
 

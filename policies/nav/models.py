@@ -1,8 +1,8 @@
 """The navigation planners' models: SceneDiffuser's trajectory diffusion on 2-D paths, and BC.
 
-Both read the robot's egocentric map (``policies.nav.maps``: 4.8 m around it, from the cloud;
-with the config's ``coarse_cell_m`` a coarse map of the whole floor beside it, and with
-``goal_map`` the goal drawn on each) and the target, and work in the robot's frame, translated to the current position c.
+Both read the robot's egocentric map (``policies.nav.maps``: 4.8 m around it, from the
+cloud; with the config's ``coarse_cell_m`` a coarse map of the whole floor beside it, and
+with ``goal_map`` the goal drawn on each) and the target, and work in the robot's frame, translated to the current position c.
 
 ``NavDiffusion``: a trajectory tau is H frames of (x, y). The model works on
 
@@ -96,7 +96,7 @@ class NavDiffusion(nn.Module):
 
     def loss(self, traj: torch.Tensor, goal: torch.Tensor, k: torch.Tensor, maps: torch.Tensor,
              generator: torch.Generator) -> torch.Tensor:
-        """Windows ``traj`` (B, H, 2) with ``k`` (B,) history frames, goals (B, 2), maps (B, 1, M, M)."""
+        """Windows ``traj`` (B, H, 2) with ``k`` (B,) history frames, goals (B, 2), maps (B, channels, M, M)."""
         B = len(k)
         current = traj[torch.arange(B), k - 1]
         fixed = torch.arange(self.horizon)[None] < k[:, None]
@@ -116,7 +116,7 @@ class NavDiffusion(nn.Module):
                generator: torch.Generator, ddim_steps: int | None = None,
                guidance_for=None) -> torch.Tensor:
         """``n`` trajectories (n, H, 2), their first k frames the ``history`` (k, 2), for one map
-        (1, 1, M, M) and ``goal`` (2,). ``guidance_for(current)`` gives the ``Guidance`` (or None)."""
+        (1, channels, M, M) and ``goal`` (2,). ``guidance_for(current)`` gives the ``Guidance`` (or None)."""
         k, H = len(history), self.horizon
         if not 1 <= k < H:
             raise ValueError(f"history of {k} frames: use 1 .. {H - 1} for horizon {H}")

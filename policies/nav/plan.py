@@ -212,8 +212,8 @@ class NavDiffusionPlanner(_Recorder):
         step = int(obs["step"])
         if self._plan is None or step - self._plan_step >= self.replan_every:
             goal = torch.as_tensor(np.asarray(obs["target"]), dtype=torch.float32)
-            plans = self.model.sample(self.map_here(obs["target"]), goal, self.history(self.k), self.samples, self.generator,
-                                      self.ddim_steps, self._guidance(goal))
+            plans = self.model.sample(self.map_here(obs["target"]), goal, self.history(self.k), self.samples,
+                                      self.generator, self.ddim_steps, self._guidance(goal))
             self._plan = self._pick(plans, goal)
             self._plan_step = step
         i = min(self.k + step - self._plan_step, self.model.horizon - 1)

@@ -60,6 +60,7 @@ def train(kind: str, scenes: str | Path, out: str | Path, config=None, steps: in
 
 
 def _flag(text: str) -> bool:
+    """A yes/no option's value: 1/true/yes or 0/false/no."""
     if text.lower() in ("1", "true", "yes"):
         return True
     if text.lower() in ("0", "false", "no"):
