@@ -24,7 +24,8 @@ class StoreBusy(ResumeMismatch):
     """Another open store (in this or another process) is writing the same results folder."""
 
 
-def chosen_scenes(ids: list[int], only_scenes, error: type[HarnessError], where: str) -> tuple[list[int], list[int] | None]:
+def chosen_scenes(ids: list[int], only_scenes, error: type[HarnessError],
+                  where: str) -> tuple[list[int], list[int] | None]:
     """The scene ids of a split (``ids``) that an evaluator scores: all of them, or those in
     ``only_scenes`` (e.g. a validation set carved from ``train``), returned sorted beside them
     for the results' metadata; an empty or foreign choice raises ``error``."""

@@ -5,8 +5,8 @@
 Reads two results folders of plan-eval or nav-eval (``plans.jsonl`` or ``episodes.jsonl``),
 pairs their rows by ``index`` (scene/problem) and counts, over the episodes both hold: both
 succeed, only the first, only the second, neither. A row succeeds by its ``success`` field
-(nav-eval's) or, for plan-eval's rows, which have none, as plan-eval's success rate counts it:
-``status`` is ``reached`` and there was no collision. The two-sided exact McNemar p-value is the
+(nav-eval's) or, for plan-eval's rows, which have none, by plan-eval's own rule
+(``harness.arm.evaluate.succeeded``: reached, with no collision). The two-sided exact McNemar p-value is the
 binomial test of the discordant pairs, p = min(1, 2 sum_{i <= min(b, c)} C(b + c, i) / 2^(b + c)),
 with b and c the two "only" counts. ``--by FIELD`` splits the counts by a row field (e.g. the
 arm's ``family``).
@@ -19,6 +19,8 @@ import json
 import sys
 from math import comb
 from pathlib import Path
+
+from harness.arm.evaluate import succeeded
 
 
 def load_rows(folder: str | Path) -> dict[str, dict]:
@@ -37,7 +39,7 @@ def mcnemar_p(b: int, c: int) -> float:
 
 def outcome(row: dict, field: str = "success") -> bool:
     if field == "success" and "success" not in row:
-        return row["status"] == "reached" and not row["collision"]
+        return succeeded(row)
     return bool(row[field])
 
 

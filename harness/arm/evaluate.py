@@ -126,12 +126,17 @@ def _warp_scene_task(args) -> list[dict]:
     return _warp_scene_rows(args)
 
 
+def succeeded(row: dict) -> bool:
+    """A plan-eval row's success: it reached the goal, with no collision on the way."""
+    return row["status"] == "reached" and not row["collision"]
+
+
 def _rates(rs: list[dict], config: ExecConfig) -> dict:
     n = len(rs)
     reached = [r for r in rs if r["status"] == "reached"]
     return {
         "n_problems": n,
-        "success_rate": sum(not r["collision"] for r in reached) / n if n else None,
+        "success_rate": sum(succeeded(r) for r in rs) / n if n else None,
         "reach_rate": len(reached) / n if n else None,
         "collision_rate": sum(bool(r["collision"]) for r in rs) / n if n else None,
         "self_collision_rate": sum(bool(r["self_collision"]) for r in rs) / n if n else None,

@@ -2,7 +2,8 @@
 
 Both read the robot's egocentric map (``policies.nav.maps``: 4.8 m around it, from the
 cloud; with the config's ``coarse_cell_m`` a coarse map of the whole floor beside it, and
-with ``goal_map`` the goal drawn on each) and the target, and work in the robot's frame, translated to the current position c.
+with ``goal_map`` the goal drawn on each) and the target, and work in the robot's frame,
+translated to the current position c.
 
 ``NavDiffusion``: a trajectory tau is H frames of (x, y). The model works on
 
